@@ -1,0 +1,31 @@
+"""The ``train:`` section of a config: DDPG hyperparameters (paper Table II where it pins them)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    seed: int = 0  # root PRNG seed
+    n_envs: int = 1024  # static: vmapped training environments
+    total_env_steps: int = 2_000_000  # env steps (summed over envs) before training stops
+    batch_size: int = 256  # static: transitions per gradient update (paper: 32)
+    gamma: float = 0.99  # discount
+    tau: float = 0.005  # Polyak rate of the target networks (paper: 0.001)
+    actor_lr: float = 1.0e-4  # Adam learning rate of the actor (paper Table II)
+    critic_lr: float = 1.0e-3  # Adam learning rate of the critic (paper Table II)
+    grad_clip: float = 10.0  # global-norm gradient clipping; 0 disables
+    buffer_bytes: int = 2_000_000_000  # static: replay buffer budget in bytes (sets its capacity)
+    learning_starts: int = 20_000  # transitions collected before the first update
+    steps_per_chunk: int = 16  # env steps per env between host syncs (one jitted chunk)
+    updates_per_step: float = 0.25  # update-to-data ratio: gradient updates per vmapped env step
+    ou_theta: float = 0.15  # 1/step, Ornstein-Uhlenbeck mean reversion
+    ou_sigma: float = 0.3  # OU noise scale in action units ([-1, 1])
+    twin_critics: bool = False  # TD3: clipped double-Q
+    target_noise: float = 0.0  # TD3: target policy smoothing std (0 = off)
+    target_noise_clip: float = 0.5  # TD3: clip of the smoothing noise
+    policy_delay: int = 1  # TD3: critic updates per actor update (1 = DDPG)
+    checkpoint_every_chunks: int = 50  # chunks between orbax checkpoints
+    log_every_chunks: int = 5  # chunks between JSONL/TensorBoard log lines
+    network: str = "conv_small"  # architecture name (see agents/ddpg/networks.py)

@@ -1,0 +1,337 @@
+"""Frozen, typed configuration loaded from YAML.
+
+A config file is a mapping of sections (``env``, ``robot``, ``lidar``, ``people``, ``scenario``,
+``perception``, ``obs``, ``reward``, ``train``, ``eval``).  A file may start with
+``base: other.yaml`` (a path relative to the file): the base is loaded first and the file's sections are
+merged over it key by key, so the per-state configs are small diffs of ``configs/base.yaml``.
+
+Validation happens on load: an unknown key, a wrong type or a value outside its allowed set raises
+:class:`ConfigError` with a one-line message naming the file and the dotted key.  Floats must be written
+with a decimal point (PyYAML reads ``3e-4`` as a string; write ``3.0e-4``); integers are accepted where a
+float is expected because the conversion is exact.
+
+Every field carries its unit and meaning in the comment beside it.  Derived quantities (for example the
+cell size ``obs.window_m / obs.resolution``) are computed where used, never written back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, get_args, get_origin
+
+import yaml
+
+from attend_jax.agents.ddpg.config import TrainConfig
+
+
+class ConfigError(ValueError):
+    """A config file or override is malformed.  The message is one line and names the key."""
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Sections.  Static fields (they set array shapes) are marked "static" in their comment; everything else is
+# a float that ends up in a traced params pytree and may be swept or randomised.
+# ----------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    user_state: Literal["walk", "stand", "sit", "talk", "combined"] = "walk"  # target scenario + reward set
+    world: str = "configs/worlds/env1.yaml"  # training world file (relative to the repo root or absolute)
+    test_world: str = "configs/worlds/env2.yaml"  # held-out world for evaluation
+    dt: float = 0.1  # s, control period; one env step
+    time_limit_s: float = 0.0  # s; 0 = the spec default (90 s walk/combined, 45 s otherwise). Truncation.
+    lost_after_s: float = 1.0  # s the target may stay unobserved before the episode ends as "lost"
+    max_people: int = 12  # static: people slots including the target (slot 0) - padded and masked
+    crowd_min: int = 4  # fewest other people spawned per episode
+    crowd_max: int = 11  # most other people spawned per episode (<= max_people - 1)
+    obstacle_jitter_m: float = 0.05  # m, uniform jitter of static disc and chair positions at reset
+    robot_start_behind_m: float = 1.0  # m, robot starts this far behind the target along its heading
+    robot_start_jitter_m: float = 0.3  # m, uniform jitter of the robot start position
+    max_walls: int = 64  # static: padded wall-segment slots (worlds with fewer are masked)
+    max_discs: int = 32  # static: padded static-disc slots (pillars + chairs)
+    max_route_points: int = 16  # static: padded waypoints per route
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    radius: float = 0.30  # m, collision disc
+    v_max: float = 1.2  # m/s, |v| limit; v = a0 * v_max
+    w_max: float = 1.5707963267948966  # rad/s, |omega| limit (pi/2); omega = a1 * w_max
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    n_beams: int = 720  # static: beams over 360 deg (0.5 deg); beam k at yaw + 2*pi*k/n_beams
+    min_range: float = 0.05  # m, ranges are clipped to [min_range, max_range]
+    max_range: float = 20.0  # m
+    noise_std: float = 0.01  # m, Gaussian range noise (used when noise is true)
+    noise: bool = True  # add range noise
+
+
+@dataclass(frozen=True)
+class PeopleConfig:
+    radius: float = 0.25  # m, person disc
+    tau: float = 0.5  # s, relaxation time of the driving term
+    v0: float = 2.1  # m^2/s^2, person-person repulsive potential strength V0
+    sigma: float = 0.3  # m, person-person potential range
+    u0: float = 10.0  # m^2/s^2, obstacle potential strength U0
+    r_obs: float = 0.2  # m, obstacle potential range R
+    fov_deg: float = 200.0  # deg, field of view; forces from outside are weighted by fov_weight
+    fov_weight: float = 0.5  # weight of forces from behind
+    speed_mean: float = 1.34  # m/s, crowd desired speed ~ N(mean, std) clipped to [min, max]
+    speed_std: float = 0.26  # m/s
+    speed_min: float = 0.6  # m/s
+    speed_max: float = 1.8  # m/s
+    vmax_factor: float = 1.3  # a person's speed limit = vmax_factor * desired speed
+    target_speed_mean: float = 1.0  # m/s, the elderly target's desired speed
+    target_speed_std: float = 0.15  # m/s
+    height_mean: float = 1.65  # m, standing height ~ N(mean, std)
+    height_std: float = 0.07  # m
+    seated_height_mean: float = 0.80  # m, detector height of a seated person
+    seated_height_std: float = 0.08  # m
+    repelled_by_robot: bool = True  # the robot repels people like a person does
+    frac_standing: float = 0.2  # fraction of the crowd that stands still
+    frac_talking: float = 0.3  # fraction of the crowd in talking groups of 2-3
+    waypoint_tol_m: float = 0.4  # m, a waypoint counts as reached within this distance
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    stand_min_s: float = 5.0  # s, standing dwell ~ U(min, max)
+    stand_max_s: float = 20.0
+    sit_min_s: float = 10.0  # s, sitting dwell
+    sit_max_s: float = 30.0
+    talk_min_s: float = 10.0  # s, talking dwell
+    talk_max_s: float = 30.0
+    talk_dist_min_m: float = 0.8  # m, partner distance while talking
+    talk_dist_max_m: float = 1.5
+    walk_on_s: float = 3.0  # s the target walks on after a dwell before "goal"
+    sit_turn_s: float = 1.5  # s to turn to the chair's facing before sitting
+    sit_down_s: float = 1.0  # s for the height to drop from standing to seated
+    dwell_after_m: float = 4.0  # m walked along the route before a stand dwell starts
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    enabled: bool = True  # False = the detector reports ground truth
+    pos_std: float = 0.05  # m
+    vel_alpha: float = 0.5  # exponential smoothing factor of the finite-difference velocity (1 = raw)
+    height_std: float = 0.04  # m
+    yaw_std_deg: float = 15.0  # deg, body-orientation noise
+
+
+@dataclass(frozen=True)
+class ObsConfig:
+    kind: Literal["ldm", "lm", "lid", "oi"] = "ldm"  # state representation (paper Sec. V-A)
+    resolution: int = 50  # static: N cells per side of the local map
+    window_m: float = 2.5  # m, side of the robot-centred square window
+    t_pred_s: float = 1.0  # s, persons' predicted regions are swept over this horizon
+    k_others: int = 5  # static: nearest other persons in the LID vector
+    oi_width: int = 360  # static: azimuth columns of the panoramic image
+    oi_height: int = 32  # static: rows of the panoramic image
+    oi_camera_height_m: float = 1.0  # m, virtual camera height for OI
+    oi_vfov_deg: float = 60.0  # deg, vertical field of view of the OI camera
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    w_position: float = 1.0  # weight of the relative-position term, eqs. (5)-(7)
+    w_trans_acc: float = 1.0  # weight of eq. (1)
+    w_rot_acc: float = 1.0  # weight of eq. (2)
+    w_heading: float = 1.0  # weight of eqs. (3)/(4)
+    w_episode_end: float = 1.0  # weight of the end-of-episode term
+    acc_t_thresh: float = 0.3  # m/s^2, eq. (1)
+    acc_r_thresh: float = 0.5235987755982988  # rad/s^2, eq. (2): pi/6
+    end_penalty: float = -10.0  # reward on collision or lost
+    far_m: float = 1.0  # m, eq. (5) switches to 1 - d beyond this distance
+    d_sit: float = 1.3  # m, eq. (6)
+    d_talk: float = 1.0  # m, eq. (7)
+    s_d: float = 16.0  # 1/m^2, eqs. (6)-(7)
+    s_th: float = 8.0  # 1/rad^2, eqs. (6)-(7)
+    companion_prior: str = ""  # file with fitted distrib(x, y) lobes; "" = the spec's default lobes
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    trials: int = 500  # cases of the evaluation protocol (case i = seed i)
+    every_steps: int = 200_000  # env steps between evaluations during training
+    train_trials: int = 64  # cases evaluated during training (a prefix of the protocol)
+
+
+@dataclass(frozen=True)
+class Config:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    people: PeopleConfig = field(default_factory=PeopleConfig)
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    obs: ObsConfig = field(default_factory=ObsConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Loading and validation.
+# ----------------------------------------------------------------------------------------------------------
+
+
+def _convert(value: Any, tp: Any, where: str) -> Any:
+    origin = get_origin(tp)
+    if origin is Literal:
+        allowed = get_args(tp)
+        if value not in allowed:
+            raise ConfigError(f"{where}: {value!r} is not one of {', '.join(map(repr, allowed))}")
+        return value
+    if origin in (typing.Union, types.UnionType):
+        errors = []
+        for arg in get_args(tp):
+            if arg is type(None):
+                if value is None:
+                    return None
+                continue
+            try:
+                return _convert(value, arg, where)
+            except ConfigError as e:
+                errors.append(str(e))
+        raise ConfigError(errors[0] if errors else f"{where}: cannot be {value!r}")
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{where}: expected a list, got {type(value).__name__} {value!r}")
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
+        if len(args) != len(value):
+            raise ConfigError(f"{where}: expected {len(args)} items, got {len(value)}")
+        return tuple(_convert(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(args, value, strict=True)))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true/false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            hint = " (write floats with a decimal point, e.g. 3.0e-4)" if isinstance(value, str) else ""
+            raise ConfigError(f"{where}: expected a number, got {value!r}{hint}")
+        if not math.isfinite(float(value)):
+            raise ConfigError(f"{where}: must be finite, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, value, where)
+    raise ConfigError(f"{where}: unsupported field type {tp!r}")  # pragma: no cover - programming error
+
+
+def _build(cls: Any, data: Any, where: str) -> Any:
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in names:
+            prefix = f"{where}." if where and not where.endswith(":") else where
+            raise ConfigError(f"{prefix}{key}: unknown key (known: {', '.join(sorted(names))})")
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name in data:
+            sub = f"{where}.{f.name}" if where and not where.endswith(":") else f"{where}{f.name}"
+            kwargs[f.name] = _convert(data[f.name], hints[f.name], sub)
+    obj = cls(**kwargs)
+    check = getattr(obj, "validate", None)
+    if check is not None:
+        check(where)
+    return obj
+
+
+def _deep_merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _deep_merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _read_yaml(path: Path, seen: tuple[Path, ...] = ()) -> dict:
+    if not path.is_file():
+        raise ConfigError(f"{path}: config file not found")
+    if path.resolve() in seen:
+        raise ConfigError(f"{path}: 'base' chain loops back to itself")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        at = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"{path}: not valid YAML{at}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: top level must be a mapping of sections")
+    base = data.pop("base", None)
+    if base is not None:
+        if not isinstance(base, str):
+            raise ConfigError(f"{path}: base: expected a file name, got {base!r}")
+        parent = _read_yaml((path.parent / base), seen + (path.resolve(),))
+        data = _deep_merge(parent, data)
+    return data
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Parse ``section.key=value`` (the value is read as YAML, so ``1.0e-3``, ``true``, ``[1, 2]`` work)."""
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: expected section.key=value")
+    key, raw = text.split("=", 1)
+    parts = [p for p in key.strip().split(".") if p]
+    if len(parts) < 2:
+        raise ConfigError(f"--set {text!r}: key must be section.key")
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError:
+        raise ConfigError(f"--set {text!r}: value is not valid YAML") from None
+    return parts, value
+
+
+def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = ()) -> Config:
+    """Load a config file (or the defaults when ``path`` is None) and apply ``section.key=value`` overrides."""
+    data: dict = {}
+    label = "defaults"
+    if path is not None:
+        p = Path(path)
+        data = _read_yaml(p)
+        label = str(p)
+    for text in overrides:
+        parts, value = parse_override(text)
+        node = data
+        for part in parts[:-1]:
+            nxt = node.get(part)
+            if not isinstance(nxt, dict):
+                nxt = {}
+                node[part] = nxt
+            node = nxt
+        node[parts[-1]] = value
+    return _build(Config, data, f"{label}:")
+
+
+def config_to_dict(cfg: Any) -> dict:
+    """Plain nested dict of a config (for saving beside checkpoints and logs)."""
+    return dataclasses.asdict(cfg)
+
+
+def save_config(cfg: Config, path: str | Path) -> None:
+    Path(path).write_text(yaml.safe_dump(config_to_dict(cfg), sort_keys=False))
