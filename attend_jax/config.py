@@ -53,8 +53,8 @@ class EnvConfig:
     obstacle_jitter_m: float = 0.05  # m, uniform jitter of static disc and chair positions at reset
     robot_start_behind_m: float = 1.0  # m, robot starts this far behind the target along its heading
     robot_start_jitter_m: float = 0.3  # m, uniform jitter of the robot start position
-    max_walls: int = 64  # static: padded wall-segment slots (worlds with fewer are masked)
-    max_discs: int = 32  # static: padded static-disc slots (pillars + chairs)
+    max_walls: int = 16  # static: padded wall-segment slots (worlds with fewer are masked; raycast cost grows with it)
+    max_discs: int = 12  # static: padded static-disc slots (pillars + chair bodies)
     max_route_points: int = 16  # static: padded waypoints per route
 
 
