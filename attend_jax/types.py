@@ -90,6 +90,7 @@ class EnvState:
     people: PeopleState
     target: TargetState
     tracks: object  # perception.TrackState of all P people
+    discs: jax.Array  # (C, 3) float32 this episode's static discs (pillars jittered at reset) [m]
     ranges: jax.Array  # (B,) float32 last scan [m]
     hit: jax.Array  # (B,) int32 what each beam hit: -1 none, 0..S-1 wall, S..S+C-1 disc, S+C+p person p
     unseen_t: jax.Array  # () float32 time since the target was last observed [s]

@@ -1,0 +1,178 @@
+"""The attendant-robot environment: functional API, observation, reward and the one auto-reset.
+
+Example::
+
+    import jax, jax.numpy as jnp
+    from attend_jax.config import load_config
+    from attend_jax.env import make_env
+    env, params = make_env(load_config("configs/walk.yaml"))
+    obs, state = env.reset(jax.random.key(0), params)
+    obs, state, reward, terminated, truncated, info = env.step(jax.random.key(1), state, jnp.zeros(2), params)
+
+**Observation** (``obs.kind``, ``obs.resolution`` = N; see :mod:`attend_jax.observations`):
+``ldm`` (3, N, N) float32 in [0, sqrt 2] — local distance maps (obstacles, target, others);
+``lm`` (3, N, N) float32 in {0, 1} — binary local maps; ``lid`` (n_beams + 4 + 4K,) float32 — normalised
+ranges, target and K nearest others; ``oi`` (3, 32, 360) float32 in [0, 1] — panoramic image.  Maps are
+robot-centred, 2.5 m wide, row 0 the robot's front, column 0 its left; people come from the *detected*
+tracks.
+
+**Action** (2,) float32 in [-1, 1]: v = a0 * 1.2 m/s, omega = a1 * pi/2 rad/s (clipped to the box).
+
+**Reward** () float32: the sum of the paper's five terms for the scenario's user state (``combined``: for
+the target's true state at that step), each in ``info["reward_terms"]``.
+
+**Episode ends**: ``terminated`` on collision, lost or goal; ``truncated`` at the time limit only (never
+both).  ``info`` holds ``final_observation`` (the observation before an auto-reset — bootstrap truncated
+transitions from it), ``reward_terms``, ``success``, ``collision``, ``lost``, ``time_limit``,
+``user_state`` (true state of the target), ``episode_length`` [steps] and ``episode_time_s`` of the
+episode the step belongs to.
+
+**Auto-reset** happens in exactly one place, :meth:`AttendEnv.step`: when the episode ends the state is
+replaced by :meth:`AttendEnv.reset` with a fresh key split from the step key, so every episode is a new
+draw (unlike brax's ``AutoResetWrapper``, which replays the first state).
+
+**State** :class:`attend_jax.types.EnvState`; static shapes in :class:`attend_jax.params.EnvStatic`, the
+traced floats in :class:`EnvParams` (vmap over params for sweeps or domain randomisation; the world itself
+is part of the params, so batches may mix worlds padded to the same sizes).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from attend_jax import observations, rewards
+from attend_jax.config import Config, ConfigError
+from attend_jax.params import EnvStatic, SimParams, check_config
+from attend_jax.perception import PerceptionParams
+from attend_jax.robot import RobotParams, action_to_command, rotate_to_body, to_body_frame
+from attend_jax.sim import PhysicsParams, Sensing, physics_step, reset_physics
+from attend_jax.social_force import SocialForceParams
+from attend_jax.types import EnvState
+from attend_jax.world import World, WorldError, WorldSizes, load_world, to_arrays
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+@struct.dataclass
+class EnvParams:
+    physics: PhysicsParams
+    reward: Any  # rewards.RewardParams
+
+
+def resolve_path(path: str) -> Path:
+    """A config path: absolute, relative to the working directory, or relative to the repository root."""
+    p = Path(path)
+    if p.is_absolute() or p.exists():
+        return p
+    return REPO_ROOT / p
+
+
+def world_sizes(cfg: Config) -> WorldSizes:
+    return WorldSizes(max_walls=cfg.env.max_walls, max_discs=cfg.env.max_discs,
+                      max_route_points=cfg.env.max_route_points)
+
+
+class AttendEnv:
+    """Functional env for ONE environment; vmap ``reset``/``step`` for a batch (see module docstring)."""
+
+    def __init__(self, static: EnvStatic, world: World) -> None:
+        self.static = static
+        self.world = world
+        self.obs_kind = static.obs_kind
+        self.action_size = 2
+        self.observation_shape = observations.observation_shape(
+            static.obs_kind, static.resolution, static.n_beams, static.k_others, static.oi_height,
+            static.oi_width)
+
+    # -- pieces --------------------------------------------------------------------------------------------
+    def observe(self, state: EnvState, sensing: Sensing, params: EnvParams) -> jax.Array:
+        s = self.static
+        sp = params.physics.sim
+        det = sensing.det
+        pose = state.robot.pose
+        rel = to_body_frame(det.pos, pose)
+        relv = rotate_to_body(det.vel, pose[2])
+        hit_xy, hit_valid = observations.scan_points(sensing.ranges, sensing.hit, s.n_beams)
+        inputs = observations.ObsInputs(
+            ranges=sensing.ranges, hit_kind=sensing.hit_kind, hit_height=sensing.hit_height, hit_xy=hit_xy,
+            hit_valid=hit_valid, target_pos=rel[0], target_vel=relv[0], target_valid=det.valid[0],
+            others_pos=rel[1:], others_vel=relv[1:], others_valid=det.valid[1:],
+        )
+        return observations.build_observation(
+            s.obs_kind, inputs, resolution=s.resolution, window_m=sp.window_m, t_pred_s=sp.t_pred_s,
+            person_radius=sp.person_radius, max_range=sp.lidar_max_range, k_others=s.k_others,
+            oi_height=s.oi_height, oi_width=s.oi_width)
+
+    def reward_terms(self, state: EnvState, collision: jax.Array, lost: jax.Array,
+                     params: EnvParams) -> dict[str, jax.Array]:
+        ppl = state.people
+        args = (state.robot.pose, state.robot.prev_cmd, state.robot.cmd, ppl.pos[0], ppl.yaw[0], collision, lost,
+                params.physics.sim.dt, params.reward)
+        if self.static.scenario == "combined":
+            return rewards.reward_terms_by_state(state.target.user_state, *args)
+        return rewards.reward_terms(self.static.scenario, *args)
+
+    # -- API -----------------------------------------------------------------------------------------------
+    def reset(self, key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
+        state, sensing = reset_physics(key, params.physics, self.static)
+        return self.observe(state, sensing, params), state
+
+    def step(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
+             ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
+        k_step, k_reset = jax.random.split(key)
+        cmd = action_to_command(action, params.physics.robot)
+        new, sensing, ev = physics_step(k_step, state, cmd, params.physics, self.static)
+        obs = self.observe(new, sensing, params)
+        terms = self.reward_terms(new, ev.collision, ev.lost, params)
+        reward = terms["total"]
+        terminated = ev.collision | ev.lost | new.target.goal
+        truncated = ev.time_limit
+        done = terminated | truncated
+        # the one auto-reset: a fresh episode from a fresh key
+        reset_obs, reset_state = self.reset(k_reset, params)
+        out_state = jax.tree.map(lambda r, n: jnp.where(done, r, n), reset_state, new)
+        out_obs = jnp.where(done, reset_obs, obs)
+        info = {
+            "final_observation": obs,
+            "reward_terms": {k: v for k, v in terms.items() if k != "total"},
+            "success": ev.goal,
+            "collision": ev.collision,
+            "lost": ev.lost,
+            "time_limit": truncated,
+            "user_state": new.target.user_state,
+            "episode_length": new.steps,
+            "episode_time_s": new.t,
+        }
+        return out_obs, out_state, reward.astype(jnp.float32), terminated, truncated, info
+
+
+def make_params(cfg: Config, world: World) -> EnvParams:
+    physics = PhysicsParams(
+        world=to_arrays(world, world_sizes(cfg)), sim=SimParams.from_config(cfg),
+        robot=RobotParams.from_config(cfg.robot), social=SocialForceParams.from_config(cfg.people),
+        perception=PerceptionParams.from_config(cfg.perception),
+    )
+    physics = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32) if isinstance(x, float) else x, physics)
+    return EnvParams(physics=physics, reward=rewards.RewardParams.from_config(cfg.reward))
+
+
+def make_env(cfg: Config, world: str | None = None) -> tuple[AttendEnv, EnvParams]:
+    """Build the env and its params from a config; ``world`` overrides ``cfg.env.world`` (e.g. the test
+    world).  Raises ConfigError / WorldError (one line) on bad input."""
+    check_config(cfg)
+    path = resolve_path(world or cfg.env.world)
+    w = load_world(path)
+    if cfg.env.user_state in ("sit",) and not w.chairs:
+        raise WorldError(f"{path}: env.user_state 'sit' needs at least one chair")
+    if cfg.env.user_state in ("talk",) and not w.talk_spots:
+        raise WorldError(f"{path}: env.user_state 'talk' needs at least one talk spot")
+    if cfg.env.user_state == "combined" and w.combined is None:
+        raise WorldError(f"{path}: env.user_state 'combined' needs a 'combined' entry in the world")
+    if cfg.obs.kind not in ("ldm", "lm", "lid", "oi"):
+        raise ConfigError(f"obs.kind: unknown {cfg.obs.kind!r}")
+    return AttendEnv(EnvStatic.from_config(cfg), w), make_params(cfg, w)
