@@ -1,8 +1,16 @@
-"""The ``train:`` section of a config: DDPG hyperparameters (paper Table II where it pins them)."""
+"""The ``train:`` section of a config: DDPG hyperparameters (paper Table II where it pins them).
+
+Static fields (they set shapes or program structure): seed, n_envs, batch_size, buffer_bytes,
+steps_per_chunk, updates_per_step (sets the number of updates per chunk), twin_critics, policy_delay,
+network, loop and the bookkeeping counts.  The other floats are traced (``losses.HParams``) and can be
+swept in one vmapped program by ``scripts/sweep.py``.  Each chunk runs ``steps_per_chunk`` vmapped env
+steps and then ``round(steps_per_chunk * updates_per_step)`` gradient updates.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 
 @dataclass(frozen=True)
@@ -28,4 +36,6 @@ class TrainConfig:
     policy_delay: int = 1  # TD3: critic updates per actor update (1 = DDPG)
     checkpoint_every_chunks: int = 50  # chunks between orbax checkpoints
     log_every_chunks: int = 5  # chunks between JSONL/TensorBoard log lines
-    network: str = "conv_small"  # architecture name (see agents/ddpg/networks.py)
+    network: str = "conv_small"  # static: architecture name (agents/ddpg/networks.py; "mlp" for lid)
+    loop: Literal["scan", "host"] = "scan"  # static: chunk as one lax.scan program, or host-driven jitted steps
+    keep_checkpoints: int = 2  # orbax checkpoints kept (the newest finite ones)
