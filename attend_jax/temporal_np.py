@@ -27,10 +27,10 @@ DT_REF = 0.1  # s, the frame period switch_prob refers to
 #: P(test bit = 1 | true state), rows WALKING, STANDING, SITTING, TALKING; columns moving, low, talk.
 #: Fitted on the calibrated dataset (seed 0) with fit_emissions; see docs/CLASSIFIER.md.
 DEFAULT_P_BITS: tuple[tuple[float, float, float], ...] = (
-    (0.95, 0.002, 0.10),
-    (0.06, 0.002, 0.10),
-    (0.02, 0.96, 0.10),
-    (0.04, 0.002, 0.78),
+    (0.961, 0.0001, 0.126),
+    (0.062, 0.0001, 0.076),
+    (0.010, 0.956, 0.024),
+    (0.040, 0.0001, 0.810),
 )
 DEFAULT_SWITCH_PROB = 0.05  # per 0.1 s step
 
