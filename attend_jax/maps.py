@@ -1,0 +1,228 @@
+"""Robot-centred local maps and their exact Euclidean distance transform (paper Sec. IV-A, SPEC "Local maps").
+
+All functions are written for ONE env and are pure, jittable and vmappable; shape arguments are static
+Python ints.
+
+Window geometry (robot frame: x forward, y left, metres)
+-------------------------------------------------------
+The window is a square of side ``window_m`` centred on the robot and aligned with its heading, split into
+``N x N`` cells of side ``cell = window_m / N`` (2.5 m / 50 = 5 cm).  Row 0 is the robot's FRONT, column 0
+its LEFT, so a point ``(x, y)`` lands in::
+
+    row = floor((window_m / 2 - x) / cell),   col = floor((window_m / 2 - y) / cell)
+
+and is inside the window iff ``0 <= row < N`` and ``0 <= col < N`` (half-open: ``x = +window_m/2`` is in
+row 0, ``x = -window_m/2`` is outside).  The centre of cell ``(r, c)`` is
+``x = window_m/2 - (r + 0.5) cell``, ``y = window_m/2 - (c + 0.5) cell``.  An obstacle 1 m ahead lands in
+row ``floor((1.25 - 1.0) / 0.05) = 5``.
+
+Channels (``local_maps``)
+-------------------------
+0. obstacles: every cell containing at least one valid LIDAR hit point (people are hit by the scan too);
+1. target: every cell whose CENTRE lies in the capsule swept by the target's disc (radius
+   ``person_radius``) moving at constant velocity from ``p`` to ``p + v t_pred`` (closed set: distance
+   from the centre to the segment ``<= person_radius``);
+2. other persons: the same rule, the union over all valid others.
+
+Distance transform
+------------------
+``distance_transform`` is the exact Euclidean distance transform (equal to
+``scipy.ndimage.distance_transform_edt(~mask)``), computed separably in integer arithmetic:
+
+1. column pass: ``g(i, j) = min_i' |i - i'|`` over occupied ``(i', j)`` (the exact 1-D distance);
+2. row pass: ``D^2(i, j) = min_j' (j - j')^2 + g(i, j')^2`` -- the exact squared distance, because the
+   squared Euclidean norm separates over the two axes.
+
+Both passes are an unrolled chain of minima over the ``N`` candidates (``N^2`` cells x ``N`` terms), which
+XLA:CPU fuses into a single loop without materialising ``N^3``; the values are small integers, so the
+passes run in int16 (twice the SIMD lanes of float32; ``scripts/bench_edt.py`` measures it) for
+``N <= 100`` and int32 above.  The sequential lower-envelope algorithm (Felzenszwalb) is O(N^2) but does
+not vectorise under XLA; see ``scripts/bench_edt.py`` for the measured throughput.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+#: value returned by :func:`distance_transform` where the mask has no occupied cell at all
+EMPTY_DISTANCE: float = float("inf")
+
+
+def _int_dtype_and_cap(h: int, w: int) -> tuple[jnp.dtype, int]:
+    """Integer dtype and the "no feature" sentinel ``cap`` for an ``h x w`` transform.
+
+    ``cap`` must exceed every real distance (``cap^2 > (h-1)^2 + (w-1)^2``) and the row-pass sum
+    ``(w-1)^2 + cap^2`` must not overflow the dtype.  For ``max(h, w) <= 100``:
+    ``cap = ceil(sqrt((h-1)^2 + (w-1)^2)) + 1 <= 142`` and ``99^2 + 142^2 = 29965 < 32767`` fits int16.
+    """
+    cap = int(math.ceil(math.sqrt((h - 1) ** 2 + (w - 1) ** 2))) + 1
+    if (w - 1) ** 2 + cap * cap <= 32767 and cap + h <= 32767:
+        return jnp.int16, cap
+    return jnp.int32, cap
+
+
+def distance_transform(mask: jax.Array) -> jax.Array:
+    """Exact Euclidean distance transform of a binary map.
+
+    Args:
+      mask: (H, W) bool, True = occupied cell.
+
+    Returns:
+      (H, W) float32: the Euclidean distance, in cells, from each cell centre to the centre of the nearest
+      occupied cell (0 on occupied cells); equals ``scipy.ndimage.distance_transform_edt(~mask)``.  Where
+      the mask has no occupied cell every entry is ``EMPTY_DISTANCE`` (+inf); :func:`ldm` replaces such a
+      channel by sqrt(2).
+    """
+    h, w = mask.shape
+    dt, cap = _int_dtype_and_cap(h, w)
+    # Column pass: g(i, j) = min_i' |i - i'| + cap * [not occupied(i', j)], clipped to cap.  Written as an
+    # unrolled chain of minima (one term per candidate row i'), which XLA fuses into one elementwise loop;
+    # a jnp.min over a broadcast (H, H, W) array measured ~8x slower (scripts/bench_edt.py).
+    base = jnp.where(mask, 0, cap).astype(dt)  # (H, W)
+    ii = jnp.arange(h)
+    g = base
+    for ip in range(h):
+        dist_rows = jnp.abs(ii - ip).astype(dt)[:, None]  # (H, 1): |i - i'|
+        g = jnp.minimum(g, base[ip][None, :] + dist_rows)
+    g = jnp.minimum(g, cap)
+    g2 = g * g  # (H, W), <= cap^2
+    # Row pass: D^2(i, j) = min_j' (j - j')^2 + g^2(i, j'), the same unrolled form over columns j'.
+    jj = jnp.arange(w)
+    d2 = g2
+    for jp in range(w):
+        sq_cols = ((jj - jp) ** 2).astype(dt)[None, :]  # (1, W): (j - j')^2
+        d2 = jnp.minimum(d2, g2[:, jp : jp + 1] + sq_cols)
+    dist = jnp.sqrt(d2.astype(jnp.float32))
+    return jnp.where(jnp.any(mask), dist, jnp.float32(EMPTY_DISTANCE))
+
+
+def cell_centres(resolution: int, window_m: float) -> tuple[jax.Array, jax.Array]:
+    """Robot-frame coordinates of the cell centres.
+
+    Returns:
+      ``(cx, cy)``: ``cx`` (N, 1) float32, the x (forward, m) of row r's centres; ``cy`` (1, N) float32,
+      the y (left, m) of column c's centres.
+    """
+    cell = window_m / resolution
+    idx = jnp.arange(resolution, dtype=jnp.float32)
+    half = jnp.float32(window_m / 2.0)
+    cx = half - (idx + 0.5) * cell
+    cy = half - (idx + 0.5) * cell
+    return cx[:, None], cy[None, :]
+
+
+def points_to_cells(xy: jax.Array, resolution: int, window_m: float) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Map robot-frame points to (row, col) cells.
+
+    Args:
+      xy: (M, 2) float, robot frame, m.
+
+    Returns:
+      ``(row, col, inside)``: (M,) int32 row and column (meaningful only where inside), (M,) bool
+      ``inside`` = the point lies in the window.
+    """
+    cell = window_m / resolution
+    half = window_m / 2.0
+    row = jnp.floor((half - xy[:, 0]) / cell).astype(jnp.int32)
+    col = jnp.floor((half - xy[:, 1]) / cell).astype(jnp.int32)
+    inside = (row >= 0) & (row < resolution) & (col >= 0) & (col < resolution)
+    return row, col, inside
+
+
+def rasterise_points(xy: jax.Array, valid: jax.Array, resolution: int, window_m: float) -> jax.Array:
+    """Binary map of the cells containing at least one valid point.
+
+    Args:
+      xy: (M, 2) float, robot frame, m.  valid: (M,) bool.
+
+    Returns:
+      (N, N) bool.
+    """
+    row, col, inside = points_to_cells(xy, resolution, window_m)
+    n2 = resolution * resolution
+    # Points that are invalid or outside get an out-of-range index, which mode="drop" discards.
+    flat = jnp.where(valid & inside, row * resolution + col, n2)
+    grid = jnp.zeros((n2,), dtype=bool).at[flat].set(True, mode="drop")
+    return grid.reshape(resolution, resolution)
+
+
+def rasterise_capsules(
+    pos: jax.Array, vel: jax.Array, valid: jax.Array, resolution: int, window_m: float, t_pred_s: float, radius: float
+) -> jax.Array:
+    """Per-capsule binary maps: cells whose centre lies within ``radius`` of the segment p -> p + v t_pred.
+
+    Args:
+      pos: (K, 2) float, robot frame, m.  vel: (K, 2) float, robot frame, m/s.  valid: (K,) bool.
+      t_pred_s: s, prediction horizon.  radius: m, person disc radius.
+
+    Returns:
+      (K, N, N) bool; all False for invalid entries.
+    """
+    cx, cy = cell_centres(resolution, window_m)  # (N, 1), (1, N)
+    a = pos.astype(jnp.float32)
+    s = (vel * t_pred_s).astype(jnp.float32)  # (K, 2) segment vector
+    ss = jnp.sum(s * s, axis=-1)  # (K,)
+    dx = cx[None] - a[:, 0, None, None]  # (K, N, 1)
+    dy = cy[None] - a[:, 1, None, None]  # (K, 1, N)
+    sx = s[:, 0, None, None]
+    sy = s[:, 1, None, None]
+    # Projection parameter onto the segment, clamped to [0, 1]; a zero-length segment is the disc.
+    t = (dx * sx + dy * sy) / jnp.maximum(ss, 1e-12)[:, None, None]
+    t = jnp.where(ss[:, None, None] > 0.0, jnp.clip(t, 0.0, 1.0), 0.0)
+    ex = dx - t * sx
+    ey = dy - t * sy
+    inside = ex * ex + ey * ey <= jnp.float32(radius) ** 2
+    return inside & valid[:, None, None]
+
+
+def local_maps(
+    hit_xy: jax.Array,
+    hit_valid: jax.Array,
+    target_pos: jax.Array,
+    target_vel: jax.Array,
+    target_valid: jax.Array,
+    others_pos: jax.Array,
+    others_vel: jax.Array,
+    others_valid: jax.Array,
+    resolution: int,
+    window_m: float = 2.5,
+    t_pred_s: float = 1.0,
+    person_radius: float = 0.25,
+) -> jax.Array:
+    """The three binary local maps (LM) of one env.
+
+    Args (robot frame: x forward, y left; metres, m/s):
+      hit_xy: (n_beams, 2) LIDAR hit points.  hit_valid: (n_beams,) bool (False = no return).
+      target_pos, target_vel: (2,) the detected target.  target_valid: () bool.
+      others_pos, others_vel: (K, 2) the detected other persons.  others_valid: (K,) bool.
+      resolution: static N.  window_m: m, window side.  t_pred_s: s, horizon of the swept capsule.
+      person_radius: m, disc radius of a person.
+
+    Returns:
+      (3, N, N) bool: obstacles, target capsule, union of the others' capsules (module docstring).
+    """
+    obstacles = rasterise_points(hit_xy, hit_valid, resolution, window_m)
+    pos = jnp.concatenate([target_pos[None], others_pos], axis=0)
+    vel = jnp.concatenate([target_vel[None], others_vel], axis=0)
+    valid = jnp.concatenate([jnp.reshape(target_valid, (1,)), others_valid], axis=0)
+    caps = rasterise_capsules(pos, vel, valid, resolution, window_m, t_pred_s, person_radius)
+    return jnp.stack([obstacles, caps[0], jnp.any(caps[1:], axis=0)])
+
+
+def ldm(maps: jax.Array) -> jax.Array:
+    """Local distance maps (LDM) from the binary maps.
+
+    Args:
+      maps: (C, N, N) bool.
+
+    Returns:
+      (C, N, N) float32 in [0, sqrt(2)]: per channel the exact EDT in cells divided by N; a channel with no
+      occupied cell is filled with sqrt(2) (the largest normalised distance across the window).
+    """
+    n = maps.shape[-1]
+    dist = jax.vmap(distance_transform)(maps) / jnp.float32(n)
+    empty = ~jnp.any(maps, axis=(1, 2))
+    return jnp.where(empty[:, None, None], jnp.float32(math.sqrt(2.0)), dist)
