@@ -71,7 +71,7 @@ def td_target(reward: jax.Array, terminated: jax.Array, gamma: jax.Array, q_next
 
 def clip_by_global_norm(grads: Params, max_norm: jax.Array) -> tuple[Params, jax.Array]:
     """Scale ``grads`` so their global L2 norm is at most ``max_norm`` (``max_norm <= 0``: unchanged)."""
-    norm = optax.global_norm(grads)
+    norm = optax.tree.norm(grads)
     scale = jnp.where((max_norm > 0) & (norm > max_norm), max_norm / jnp.maximum(norm, 1e-12), 1.0)
     return jax.tree.map(lambda g: g * scale, grads), norm
 
