@@ -36,12 +36,16 @@ class ClassifierParams:
     collinear_eps_m: jax.Array | float = _np.COLLINEAR_EPS_M  # () m, collinearity tolerance
 
 
+#: module-level default (immutable pytree)
+DEFAULT_PARAMS = ClassifierParams()
+
+
 def _f(x: jax.Array | float) -> jax.Array:
     return jnp.asarray(x, jnp.float32)
 
 
 def rays_intersect(
-    p: jax.Array, yaw: jax.Array, q: jax.Array, yaw_o: jax.Array, params: ClassifierParams = ClassifierParams()
+    p: jax.Array, yaw: jax.Array, q: jax.Array, yaw_o: jax.Array, params: ClassifierParams = DEFAULT_PARAMS
 ) -> jax.Array:
     """Whether the closed rays from ``p`` (2,) along ``yaw`` () and from ``q`` (2,) along ``yaw_o`` () meet.
 
@@ -73,7 +77,7 @@ def cascade_evidence(
     others_pos: jax.Array,
     others_yaw: jax.Array,
     others_valid: jax.Array,
-    params: ClassifierParams = ClassifierParams(),
+    params: ClassifierParams = DEFAULT_PARAMS,
 ) -> jax.Array:
     """The cascade's three tests, each on its own.
 
@@ -116,7 +120,7 @@ def classify(
     others_pos: jax.Array,
     others_yaw: jax.Array,
     others_valid: jax.Array,
-    params: ClassifierParams = ClassifierParams(),
+    params: ClassifierParams = DEFAULT_PARAMS,
 ) -> jax.Array:
     """User state of one person by the paper's cascade.
 

@@ -452,7 +452,7 @@ def calibrate(
     scored: list[tuple[dict[str, float], float]] = []
     best: tuple[float, DatasetKnobs, dict[str, float]] | None = None
     for values in itertools.product(*(grid[n] for n in names)):
-        point = dict(zip(names, values))
+        point = dict(zip(names, values, strict=True))
         knobs = dataclasses.replace(base, **point)
         motion_key = tuple((n, v) for n, v in point.items() if n != "pos_std")  # pos_std is detector-only
         if motion_key not in seq_cache:
@@ -496,7 +496,7 @@ def _switch_stats(pred: np.ndarray, label: np.ndarray, mask: np.ndarray, dt: flo
         changes = np.nonzero(y[1:] != y[:-1])[0] + 1
         bounds = np.append(changes, n)
         explained = set()
-        for c, end in zip(changes, bounds[1:]):
+        for c, end in zip(changes, bounds[1:], strict=True):
             hit = np.nonzero(p[c:end] == y[c])[0]
             if len(hit) == 0:
                 lat.append((end - c) * dt)

@@ -31,8 +31,9 @@ class HmmParams:
     log_trans: jax.Array  # (4, 4) log P(s_t = j | s_t-1 = i)
 
     @classmethod
-    def from_tables(cls, tables: HmmTables = HmmTables(), dt: float = DT_REF) -> HmmParams:
-        """Build from the numpy tables for frame period ``dt`` s."""
+    def from_tables(cls, tables: HmmTables | None = None, dt: float = DT_REF) -> HmmParams:
+        """Build from the numpy tables (default ``HmmTables()``) for frame period ``dt`` s."""
+        tables = HmmTables() if tables is None else tables
         lp, lq = emission_log(tables.p_bits)
         return cls(
             log_p_on=jnp.asarray(lp, jnp.float32),

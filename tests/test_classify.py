@@ -26,7 +26,7 @@ def oracle(pos, vel, height, yaw, opos, oyaw, ovalid) -> int:
         return W
     if height < 0.55 * 1.71:
         return SIT
-    for q, yo, ok in zip(opos, oyaw, ovalid):
+    for q, yo, ok in zip(opos, oyaw, ovalid, strict=True):
         if not ok or math.dist(pos, q) > 2.0:
             continue
         a = np.array([[math.cos(yaw), -math.cos(yo)], [math.sin(yaw), -math.sin(yo)]])
