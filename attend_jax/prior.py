@@ -106,11 +106,13 @@ def load_prior(path: str | Path) -> CompanionPrior:
         doc = yaml.safe_load(path.read_text())
     except yaml.YAMLError:
         raise PriorError(f"{path}: not valid YAML") from None
-    if not isinstance(doc, dict) or "lobes" not in doc:
-        raise PriorError(f"{path}: lobes: missing (expected a list of lobe mappings)")
+    if not isinstance(doc, dict):
+        raise PriorError(f"{path}: top level must be a mapping with 'lobes'")
     unknown = set(doc) - {"lobes", "fit"}
     if unknown:
         raise PriorError(f"{path}: {sorted(unknown)[0]}: unknown key (known: fit, lobes)")
+    if "lobes" not in doc:
+        raise PriorError(f"{path}: lobes: missing (expected a list of lobe mappings)")
     lobes = doc["lobes"]
     if not isinstance(lobes, list) or not lobes:
         raise PriorError(f"{path}: lobes: expected a non-empty list")
