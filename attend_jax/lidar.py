@@ -1,0 +1,401 @@
+"""Analytic 2-D LIDAR: exact ray casting against wall segments and discs, culled per angular sector.
+
+Conventions
+-----------
+* ``pose`` (3,) x [m], y [m], yaw [rad]; beam k points at ``yaw + 2*pi*k/n_beams`` (``n_beams`` static).
+* ``walls`` (S, 4) segments x1, y1, x2, y2 [m]; ``discs`` (C, 3) x, y, r [m]; optional bool masks (S,), (C,)
+  mark real slots (False = padding, ignored).  The env passes static discs and person discs concatenated.
+* Output ``ranges`` (n_beams,) float32 in [min_range, max_range]; ``hit`` (n_beams,) int32: ``0..S-1`` a wall,
+  ``S + j`` disc j, ``-1`` nothing within ``max_range`` (then the range is ``max_range``).
+* Segment hits include the endpoints; a ray parallel to a segment (sensor on its line) does not hit it.
+* Grazing: a ray passing within :data:`GRAZE_TOL_M` (10 um) of a disc's rim hits it at the tangent point.
+* Sensor inside a disc (distance to its centre < r): every beam reports ``min_range`` and that disc (the
+  lowest such index).  The robot is in collision then anyway; a defined answer keeps the scan NaN-free.
+* Accuracy: float32 throughout; ranges agree with the float64 brute force (:func:`attend_jax.reference.raycast_np`)
+  to ~1e-5 m at 20 m (the winning primitive is found with its slot number packed into the low
+  ``ceil(log2 K)`` mantissa bits, relative error <= 2**-20).  A beam passing within ~1e-6 rad of a segment
+  endpoint or a disc tangent may round to either side.
+
+How it is fast (the culling)
+----------------------------
+Brute force tests every beam against every primitive: 720 x ~70 pairs per scan, ~15k scans/s at B = 4096 on
+2 cores in a first prototype.  Here:
+
+1. **Robot frame, inverse ranges.**  Primitives are moved into the sensor frame once, so beam directions are
+   compile-time constants.  A wall is oriented counter-clockwise as seen from the sensor; its inverse range
+   along a direction ``(c, s)`` is ``(e_y c - e_x s) / cross(a, b)`` (``e = b - a``): two multiply-adds and no
+   division per pair, and the nearest wall is the *largest* inverse range.
+2. **Angular intervals in beam units.**  Each primitive covers an interval of beam indices (a wall: its
+   endpoints' bearings; a disc: centre bearing +- asin((r + tol)/d)).  Whether a beam is covered is two
+   comparisons against a per-sector offset.
+3. **Sectors and occlusion bounds.**  The beams are grouped into sectors of :data:`SECTOR_BEAMS` beams.  Per
+   sector an upper bound on every beam's range comes from any primitive covering the whole sector (a wall:
+   the larger of its ranges on the sector's first and last beam, since ``p / cos`` is unimodal; a disc: its
+   centre distance) and from ``max_range``.  A primitive is a candidate of the sector only if it overlaps the
+   sector and its lower bound there (a wall: its line's nearest point over the sector, or the segment's
+   distance from the sensor if larger; a disc: ``d - r``) does not exceed that upper bound.  Everything else
+   is occluded, out of range or elsewhere, and is never tested against the sector's beams.
+4. **Fixed-size candidate lists.**  Up to :data:`MAX_WALLS_PER_SECTOR` walls and :data:`MAX_DISCS_PER_SECTOR`
+   discs per sector are compacted into slots; only those are intersected with the sector's beams, so the
+   per-scan work is ``n_beams x (Kw + Kd)`` pairs instead of ``n_beams x (S + C)``.
+5. **Exact fallback.**  A scan in which some sector has more candidates than slots is recomputed by dense brute
+   force, so the result is always exact.  Unbatched this is a ``lax.cond``.  Under ``jax.vmap`` a
+   ``custom_vmap`` rule keeps the condition unbatched: the few overflowing envs (up to 1/32 of the batch) are
+   gathered and brute-forced alone; only if more overflow is the whole batch brute-forced.  Nested vmaps stay
+   correct but the inner condition becomes a select (both paths computed).
+
+Measured on this 2-core CPU (``scripts/bench_raycast.py``) the culled scan is several times faster than the dense
+one; the sector size and slot counts were chosen by that benchmark on an indoor scene of 40 walls and 32 discs.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+#: m, a ray passing at most this far outside a disc still hits it (tangent rays count as hits)
+GRAZE_TOL_M = 1.0e-5
+#: beams per culling sector (static).  16 beams = 8 deg at 720 beams.
+SECTOR_BEAMS = 16
+#: candidate wall slots per sector (static); more candidates trigger the exact fallback
+MAX_WALLS_PER_SECTOR = 8
+#: candidate disc slots per sector (static)
+MAX_DISCS_PER_SECTOR = 6
+#: fraction of a vmapped batch that may overflow before the whole batch is brute-forced
+FALLBACK_FRACTION = 1.0 / 32.0
+
+_TINY = 1.0e-12
+
+
+def _to_local(pose: jax.Array, x: jax.Array, y: jax.Array) -> tuple[jax.Array, jax.Array]:
+    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
+    dx, dy = x - pose[0], y - pose[1]
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def _beam_dirs(n_beams: int, n_total: int) -> tuple[np.ndarray, np.ndarray]:
+    k = np.arange(n_total, dtype=np.float64)
+    ang = 2.0 * np.pi * k / n_beams
+    return np.cos(ang).astype(np.float32), np.sin(ang).astype(np.float32)
+
+
+def _prepare(pose, walls, discs, wall_mask, disc_mask, n_beams, max_range):
+    """Per-primitive quantities in the sensor frame (see the module docstring, steps 1-2)."""
+    kappa = n_beams / (2.0 * math.pi)  # beam units per radian
+    ax, ay = _to_local(pose, walls[:, 0], walls[:, 1])
+    bx, by = _to_local(pose, walls[:, 2], walls[:, 3])
+    cr = ax * by - ay * bx
+    swap = cr < 0.0  # orient counter-clockwise as seen from the sensor
+    ax, bx = jnp.where(swap, bx, ax), jnp.where(swap, ax, bx)
+    ay, by = jnp.where(swap, by, ay), jnp.where(swap, ay, by)
+    cr = jnp.abs(cr)
+    ex, ey = bx - ax, by - ay
+    inv_cr = 1.0 / jnp.maximum(cr, _TINY)
+    w_a, w_b = ey * inv_cr, -ex * inv_cr  # inverse range along (c, s) = w_a c + w_b s
+    span_w = jnp.arctan2(cr, ax * bx + ay * by) * kappa  # CCW angle from a to b, in [0, n/2] beams
+    lo_w = jnp.mod(jnp.arctan2(ay, ax) * kappa, n_beams)
+    # distance from the sensor to the segment (a lower bound on every range it can give)
+    ee = jnp.maximum(ex * ex + ey * ey, _TINY)
+    u = jnp.clip(-(ax * ex + ay * ey) / ee, 0.0, 1.0)
+    dseg = jnp.sqrt((ax + u * ex) ** 2 + (ay + u * ey) ** 2)
+    inv_line_max = jnp.sqrt(ee) * inv_cr  # 1 / perpendicular distance of the line
+    foot_w = jnp.mod(jnp.arctan2(-ex, ey) * kappa, n_beams)  # bearing of the line's nearest point
+    valid_w = wall_mask & (cr > _TINY) & (dseg <= max_range)
+    walls_p = dict(
+        a=w_a, b=w_b, span=span_w, lo=lo_w, inv_lb=1.0 / jnp.maximum(dseg, _TINY),
+        inv_line=inv_line_max, foot=foot_w, valid=valid_w,
+    )
+
+    cx, cy = _to_local(pose, discs[:, 0], discs[:, 1])
+    r = discs[:, 2]
+    d = jnp.sqrt(cx * cx + cy * cy)
+    inside = disc_mask & (d < r)
+    half = jnp.arcsin(jnp.minimum((r + GRAZE_TOL_M) / jnp.maximum(d, _TINY), 1.0))
+    lo_d = jnp.mod((jnp.arctan2(cy, cx) - half) * kappa, n_beams)
+    span_d = 2.0 * half * kappa
+    valid_d = disc_mask & ~inside & (d - r <= max_range)
+    discs_p = dict(
+        x=cx, y=cy, r2=r * r, rt2=(r + GRAZE_TOL_M) ** 2, span=span_d, lo=lo_d,
+        inv_lb=1.0 / jnp.maximum(d - r, _TINY), inv_ub=1.0 / jnp.maximum(d, _TINY), valid=valid_d,
+    )
+    return walls_p, discs_p, inside
+
+
+def _signed_offset(first: jax.Array, lo: jax.Array, n_beams: int) -> jax.Array:
+    """Position of beam ``first`` relative to interval start ``lo``, wrapped to [-n/2, n/2) beams."""
+    half = 0.5 * n_beams
+    return jnp.mod(first - lo + half, n_beams) - half
+
+
+def _wall_keys(inv: jax.Array, slot: jax.Array, bits: int) -> jax.Array:
+    """Pack a positive inverse range and a slot number into an int32 whose order is the range order."""
+    raw = jax.lax.bitcast_convert_type(inv, jnp.int32)
+    return (raw & ~((1 << bits) - 1)) | slot
+
+
+def _finish(r_w, idx_w, r_d, idx_d, inside, n_walls, max_range, min_range):
+    """Merge the wall and disc winners, apply the max-range miss, the clip and the inside-disc rule."""
+    use_w = r_w <= r_d
+    rng = jnp.where(use_w, r_w, r_d)
+    hit = jnp.where(use_w, idx_w, n_walls + idx_d)
+    miss = rng > max_range
+    hit = jnp.where(miss, -1, hit).astype(jnp.int32)
+    rng = jnp.clip(jnp.where(miss, max_range, rng), min_range, max_range)
+    any_inside = jnp.any(inside)
+    first_inside = jnp.argmax(inside).astype(jnp.int32)
+    rng = jnp.where(any_inside, min_range, rng).astype(jnp.float32)
+    hit = jnp.where(any_inside, n_walls + first_inside, hit)
+    return rng, hit
+
+
+def _raycast_dense(pose, walls, discs, wall_mask, disc_mask, max_range, min_range, *, n_beams):
+    """Every beam against every primitive (the exact fallback, and the baseline of the benchmark)."""
+    wp, dp, inside = _prepare(pose, walls, discs, wall_mask, disc_mask, n_beams, max_range)
+    c, s = _beam_dirs(n_beams, n_beams)
+    k = jnp.arange(n_beams, dtype=jnp.float32)[:, None]
+    x = _signed_offset(k, wp["lo"][None, :], n_beams)
+    cov = wp["valid"][None, :] & (x >= 0.0) & (x <= wp["span"][None, :])
+    inv = wp["a"][None, :] * c[:, None] + wp["b"][None, :] * s[:, None]
+    inv = jnp.where(cov, jnp.maximum(inv, _TINY), 0.0)
+    best_inv = jnp.max(inv, axis=1)
+    idx_w = jnp.argmax(inv, axis=1).astype(jnp.int32)
+    r_w = jnp.where(best_inv > 0.0, 1.0 / jnp.maximum(best_inv, _TINY), jnp.inf)
+
+    m = dp["x"][None, :] * c[:, None] + dp["y"][None, :] * s[:, None]
+    q = c[:, None] * dp["y"][None, :] - s[:, None] * dp["x"][None, :]
+    q2 = q * q
+    ok = dp["valid"][None, :] & (m > 0.0) & (q2 <= dp["rt2"][None, :])
+    t = jnp.where(ok, jnp.maximum(m - jnp.sqrt(jnp.maximum(dp["r2"][None, :] - q2, 0.0)), 0.0), jnp.inf)
+    r_d = jnp.min(t, axis=1)
+    idx_d = jnp.argmin(t, axis=1).astype(jnp.int32)
+    return _finish(r_w, idx_w, r_d, idx_d, inside, walls.shape[0], max_range, min_range)
+
+
+def _select_nearest(inv_lb: jax.Array, cand: jax.Array, k: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Per row, the k candidates with the largest inverse lower bound (the nearest first).
+
+    Args:
+        inv_lb: (G, P) float32 > 0, 1 / (lower bound on the primitive's range in the sector).
+        cand: (G, P) bool.
+
+    Returns:
+        idx (G, k) int32 primitive indices, present (G, k) bool, and next_inv (G,) float32: an upper bound on
+        the inverse lower bound of every candidate left out (0 when none is left).  The value and the index
+        share one int32 key (index in the low mantissa bits), so each pick is a single max-reduction.
+    """
+    n = inv_lb.shape[1]
+    bits = max(1, math.ceil(math.log2(n)))
+    low = (1 << bits) - 1
+    raw = jax.lax.bitcast_convert_type(jnp.maximum(inv_lb, _TINY), jnp.int32)
+    key = jnp.where(cand, (raw & ~low) | jnp.arange(n, dtype=jnp.int32), 0)
+    idx, pres = [], []
+    for _ in range(k):
+        best = jnp.max(key, axis=1, keepdims=True)
+        idx.append(best & low)
+        pres.append(best > 0)
+        key = jnp.where(key == best, 0, key)
+    nxt = jnp.max(key, axis=1)
+    # the dropped mantissa bits make the stored value smaller by < 2**(bits-23) relative: round it up
+    next_inv = jax.lax.bitcast_convert_type(nxt & ~low, jnp.float32) * (1.0 + 2.0 ** (bits - 22))
+    return jnp.concatenate(idx, axis=1), jnp.concatenate(pres, axis=1), jnp.where(nxt > 0, next_inv, 0.0)
+
+
+def _raycast_culled(pose, walls, discs, wall_mask, disc_mask, max_range, min_range, *, n_beams):
+    """The sector-culled scan.  Returns (ranges, hit, overflow): overflow means the result may be wrong."""
+    m_sec = min(SECTOR_BEAMS, n_beams)
+    n_sec = -(-n_beams // m_sec)
+    kw = max(1, min(MAX_WALLS_PER_SECTOR, walls.shape[0]))
+    kd = max(1, min(MAX_DISCS_PER_SECTOR, discs.shape[0]))
+    bits_w, bits_d = max(1, math.ceil(math.log2(kw))), max(1, math.ceil(math.log2(kd)))
+    wp, dp, inside = _prepare(pose, walls, discs, wall_mask, disc_mask, n_beams, max_range)
+    c_all, s_all = _beam_dirs(n_beams, n_sec * m_sec)
+    c = jnp.asarray(c_all.reshape(n_sec, m_sec))
+    s = jnp.asarray(s_all.reshape(n_sec, m_sec))
+    first = jnp.asarray((np.arange(n_sec) * m_sec).astype(np.float32))[:, None]  # (G, 1)
+    i_loc = jnp.arange(m_sec, dtype=jnp.float32)
+    c_f, s_f = c[:, :1], s[:, :1]
+    c_l, s_l = c[:, -1:], s[:, -1:]
+
+    # --- walls, per (sector, wall): overlap and the largest inverse range possible in the sector ---
+    s0_w = _signed_offset(first, wp["lo"][None, :], n_beams)  # (G, S)
+    overlap_w = wp["valid"][None, :] & (s0_w + (m_sec - 1) >= 0.0) & (s0_w <= wp["span"][None, :])
+    inv_f = wp["a"][None, :] * c_f + wp["b"][None, :] * s_f
+    inv_l = wp["a"][None, :] * c_l + wp["b"][None, :] * s_l
+    foot_in = jnp.mod(wp["foot"][None, :] - first, n_beams) <= (m_sec - 1)
+    lb_line = jnp.where(foot_in, wp["inv_line"][None, :], jnp.maximum(inv_f, inv_l))
+    lb_w = jnp.minimum(lb_line, wp["inv_lb"][None, :])
+
+    # --- discs, per (sector, disc) ---
+    s0_d = _signed_offset(first, dp["lo"][None, :], n_beams)
+    overlap_d = dp["valid"][None, :] & (s0_d + (m_sec - 1) >= 0.0) & (s0_d <= dp["span"][None, :])
+    lb_d = jnp.broadcast_to(dp["inv_lb"][None, :], overlap_d.shape)
+
+    idx_w, pres_w, next_w = _select_nearest(lb_w, overlap_w, kw)
+    idx_d, pres_d, next_d = _select_nearest(lb_d, overlap_d, kd)
+
+    # --- walls, per (sector, beam, slot) ---
+    ga, gb = jnp.take(wp["a"], idx_w), jnp.take(wp["b"], idx_w)  # (G, Kw)
+    gspan = jnp.take(wp["span"], idx_w)
+    gs0 = jnp.take_along_axis(s0_w, idx_w, axis=1)
+    x = gs0[:, None, :] + i_loc[None, :, None]  # (G, M, Kw)
+    cov = pres_w[:, None, :] & (x >= 0.0) & (x <= gspan[:, None, :])
+    inv = ga[:, None, :] * c[:, :, None] + gb[:, None, :] * s[:, :, None]
+    slots_w = jnp.arange(kw, dtype=jnp.int32)
+    key_w = jnp.where(cov, _wall_keys(jnp.maximum(inv, _TINY), slots_w, bits_w), 0)
+    best_w = jnp.max(key_w, axis=2)  # (G, M)
+    inv_best = jax.lax.bitcast_convert_type(best_w & ~((1 << bits_w) - 1), jnp.float32)
+    r_w = jnp.where(best_w > 0, 1.0 / jnp.maximum(inv_best, _TINY), jnp.inf)
+    hit_w = jnp.take_along_axis(idx_w, best_w & ((1 << bits_w) - 1), axis=1)
+
+    # --- discs, per (sector, beam, slot) ---
+    gx, gy = jnp.take(dp["x"], idx_d), jnp.take(dp["y"], idx_d)
+    gr2, grt2 = jnp.take(dp["r2"], idx_d), jnp.take(dp["rt2"], idx_d)
+    m = gx[:, None, :] * c[:, :, None] + gy[:, None, :] * s[:, :, None]
+    q = c[:, :, None] * gy[:, None, :] - s[:, :, None] * gx[:, None, :]
+    q2 = q * q
+    ok = pres_d[:, None, :] & (m > 0.0) & (q2 <= grt2[:, None, :])
+    t = jnp.maximum(m - jnp.sqrt(jnp.maximum(gr2[:, None, :] - q2, 0.0)), 0.0)
+    slots_d = jnp.arange(kd, dtype=jnp.int32)
+    raw = jax.lax.bitcast_convert_type(t, jnp.int32)
+    key_d = jnp.where(ok, (raw & ~((1 << bits_d) - 1)) | slots_d, jnp.iinfo(jnp.int32).max)
+    best_d = jnp.min(key_d, axis=2)
+    miss_d = best_d == jnp.iinfo(jnp.int32).max
+    t_best = jax.lax.bitcast_convert_type(best_d & ~((1 << bits_d) - 1), jnp.float32)
+    r_d = jnp.where(miss_d, jnp.inf, t_best)
+    hit_d = jnp.take_along_axis(idx_d, jnp.where(miss_d, 0, best_d & ((1 << bits_d) - 1)), axis=1)
+
+    # --- exactness: every candidate left out must lie beyond the farthest range found in its sector ---
+    r_sec = jnp.minimum(jnp.max(jnp.minimum(r_w, r_d), axis=1), max_range) * (1.0 + 1.0e-5)  # (G,)
+    ok_w = (next_w == 0.0) | (next_w * r_sec <= 1.0)
+    ok_d = (next_d == 0.0) | (next_d * r_sec <= 1.0)
+    overflow = ~jnp.all(ok_w & ok_d)
+
+    flat = lambda a: a.reshape(-1)[:n_beams]  # noqa: E731
+    rng, hit = _finish(flat(r_w), flat(hit_w), flat(r_d), flat(hit_d), inside, walls.shape[0],
+                       max_range, min_range)
+    return rng, hit, overflow
+
+
+@functools.lru_cache(maxsize=None)
+def _make_raycast(n_beams: int):
+    dense = functools.partial(_raycast_dense, n_beams=n_beams)
+    culled = functools.partial(_raycast_culled, n_beams=n_beams)
+
+    @jax.custom_batching.custom_vmap
+    def cast(pose, walls, discs, wall_mask, disc_mask, max_range, min_range):
+        args = (pose, walls, discs, wall_mask, disc_mask, max_range, min_range)
+        rng, hit, overflow = culled(*args)
+        return jax.lax.cond(overflow, lambda: dense(*args), lambda: (rng, hit))
+
+    @cast.def_vmap
+    def cast_batched(axis_size, in_batched, *args):
+        args = tuple(a if b else jnp.broadcast_to(a, (axis_size,) + jnp.shape(a))
+                     for a, b in zip(args, in_batched, strict=True))
+        rng, hit, overflow = jax.vmap(culled)(*args)
+        n_fix = max(1, int(axis_size * FALLBACK_FRACTION))
+        n_over = jnp.sum(overflow)
+
+        def fix_some():
+            (rows,) = jnp.nonzero(overflow, size=n_fix, fill_value=axis_size)
+            sub = tuple(jnp.take(a, rows, axis=0, mode="clip") for a in args)
+            r2, h2 = jax.vmap(dense)(*sub)
+            return rng.at[rows].set(r2, mode="drop"), hit.at[rows].set(h2, mode="drop")
+
+        def fix_all():
+            return jax.vmap(dense)(*args)
+
+        def fix():
+            return jax.lax.cond(n_over <= n_fix, fix_some, fix_all)
+
+        out = jax.lax.cond(n_over == 0, lambda: (rng, hit), fix)
+        return out, (True, True)
+
+    return cast
+
+
+def raycast(
+    pose: jax.Array,
+    walls: jax.Array,
+    discs: jax.Array,
+    n_beams: int,
+    max_range: float | jax.Array,
+    wall_mask: jax.Array | None = None,
+    disc_mask: jax.Array | None = None,
+    min_range: float | jax.Array = 0.0,
+) -> tuple[jax.Array, jax.Array]:
+    """Exact 360-degree LIDAR scan of one env (vmap it for a batch; see the module docstring).
+
+    Args:
+        pose: (3,) float32 sensor x [m], y [m], yaw [rad].
+        walls: (S, 4) float32 segments x1, y1, x2, y2 [m] (S may be 0).
+        discs: (C, 3) float32 discs x, y, r [m] (C may be 0).
+        n_beams: static number of beams; beam k at ``yaw + 2*pi*k/n_beams``.
+        max_range: [m] farthest range; nothing nearer gives ``max_range`` and hit -1.
+        wall_mask: (S,) bool, True for real walls (default all).
+        disc_mask: (C,) bool, True for real discs (default all).
+        min_range: [m] ranges are clipped up to this.
+
+    Returns:
+        ranges (n_beams,) float32 in [min_range, max_range] [m]; hit (n_beams,) int32 in [-1, S + C).
+    """
+    walls = jnp.asarray(walls, jnp.float32).reshape(-1, 4)
+    discs = jnp.asarray(discs, jnp.float32).reshape(-1, 3)
+    if walls.shape[0] == 0:  # keep shapes non-empty; a masked dummy wall is never hit
+        walls, wall_mask = jnp.zeros((1, 4), jnp.float32), jnp.zeros((1,), bool)
+        n_walls_real = 0
+    else:
+        n_walls_real = walls.shape[0]
+    if discs.shape[0] == 0:
+        discs, disc_mask = jnp.zeros((1, 3), jnp.float32), jnp.zeros((1,), bool)
+    wall_mask = jnp.ones(walls.shape[0], bool) if wall_mask is None else jnp.asarray(wall_mask, bool)
+    disc_mask = jnp.ones(discs.shape[0], bool) if disc_mask is None else jnp.asarray(disc_mask, bool)
+    rng, hit = _make_raycast(int(n_beams))(
+        jnp.asarray(pose, jnp.float32), walls, discs, wall_mask, disc_mask,
+        jnp.asarray(max_range, jnp.float32), jnp.asarray(min_range, jnp.float32),
+    )
+    if n_walls_real != walls.shape[0]:  # the dummy wall shifted disc indices by one
+        hit = jnp.where(hit >= 0, hit - 1, hit)
+    return rng, hit
+
+
+def raycast_dense(
+    pose: jax.Array,
+    walls: jax.Array,
+    discs: jax.Array,
+    n_beams: int,
+    max_range: float | jax.Array,
+    wall_mask: jax.Array | None = None,
+    disc_mask: jax.Array | None = None,
+    min_range: float | jax.Array = 0.0,
+) -> tuple[jax.Array, jax.Array]:
+    """Same contract as :func:`raycast`, without culling (every beam x every primitive).  For benchmarks."""
+    walls = jnp.asarray(walls, jnp.float32).reshape(-1, 4)
+    discs = jnp.asarray(discs, jnp.float32).reshape(-1, 3)
+    wall_mask = jnp.ones(walls.shape[0], bool) if wall_mask is None else jnp.asarray(wall_mask, bool)
+    disc_mask = jnp.ones(discs.shape[0], bool) if disc_mask is None else jnp.asarray(disc_mask, bool)
+    return _raycast_dense(
+        jnp.asarray(pose, jnp.float32), walls, discs, wall_mask, disc_mask,
+        jnp.asarray(max_range, jnp.float32), jnp.asarray(min_range, jnp.float32), n_beams=int(n_beams),
+    )
+
+
+def raycast_points(
+    pose: jax.Array, ranges: jax.Array, hit: jax.Array, n_beams: int
+) -> tuple[jax.Array, jax.Array]:
+    """Hit points in the robot frame (x forward, y left).
+
+    Args:
+        pose: (3,) the scan's pose (unused: the points are robot-frame; kept for a uniform call signature).
+        ranges: (n_beams,) float32 [m]; hit: (n_beams,) int32 from :func:`raycast`; n_beams static.
+
+    Returns:
+        points (n_beams, 2) float32 [m]; valid (n_beams,) bool = ``hit >= 0``.
+    """
+    del pose
+    c, s = _beam_dirs(n_beams, n_beams)
+    pts = jnp.stack([ranges * c, ranges * s], axis=-1)
+    return pts, hit >= 0

@@ -1,0 +1,157 @@
+"""The culled JAX raycaster against the float64 brute-force oracle (attend_jax.reference.raycast_np)."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from attend_jax import lidar
+from attend_jax.reference import raycast_np
+
+N_BEAMS = 720
+S_PAD, C_PAD = 24, 16  # every random scene is padded to these, so the jitted scan compiles once
+MAX_RANGE, MIN_RANGE = 20.0, 0.05
+
+
+def _scene(rng: np.random.Generator):
+    s, c = int(rng.integers(1, S_PAD + 1)), int(rng.integers(1, C_PAD + 1))
+    a = rng.uniform(-8, 8, (s, 2))
+    ang, length = rng.uniform(0, 2 * np.pi, s), rng.uniform(0.3, 8.0, s)
+    walls = np.concatenate([a, a + length[:, None] * np.stack([np.cos(ang), np.sin(ang)], 1)], 1)
+    discs = np.concatenate([rng.uniform(-8, 8, (c, 2)), rng.uniform(0.1, 0.6, (c, 1))], 1)
+    pose = np.array([*rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi)])
+    return (pose.astype(np.float32).astype(np.float64), walls.astype(np.float32).astype(np.float64),
+            discs.astype(np.float32).astype(np.float64))
+
+
+def _pad(walls, discs, rng):
+    """Pad to fixed sizes with junk rows (which must be ignored), real rows at random slots."""
+    wp = rng.uniform(-5, 5, (S_PAD, 4))
+    dp = np.concatenate([rng.uniform(-5, 5, (C_PAD, 2)), rng.uniform(0.1, 1.0, (C_PAD, 1))], 1)
+    ws = np.sort(rng.choice(S_PAD, len(walls), replace=False))
+    ds = np.sort(rng.choice(C_PAD, len(discs), replace=False))
+    wp[ws], dp[ds] = walls, discs
+    wm, dm = np.zeros(S_PAD, bool), np.zeros(C_PAD, bool)
+    wm[ws], dm[ds] = True, True
+    return wp, wm, dp, dm, ws, ds
+
+
+def _ambiguous(pose, walls, discs, tol=1e-4):
+    """Beams within tol rad of a segment endpoint's bearing or a disc tangent: float32 may round either way."""
+    ang = pose[2] + 2 * np.pi * np.arange(N_BEAMS) / N_BEAMS
+    marks = [np.arctan2(walls[:, 1] - pose[1], walls[:, 0] - pose[0]),
+             np.arctan2(walls[:, 3] - pose[1], walls[:, 2] - pose[0])]
+    d = np.hypot(discs[:, 0] - pose[0], discs[:, 1] - pose[1])
+    bear = np.arctan2(discs[:, 1] - pose[1], discs[:, 0] - pose[0])
+    half = np.arcsin(np.clip(discs[:, 2] / np.maximum(d, 1e-9), 0, 1))
+    marks += [bear - half, bear + half]
+    m = np.concatenate(marks)
+    diff = np.abs((ang[:, None] - m[None, :] + np.pi) % (2 * np.pi) - np.pi)
+    return (diff < tol).any(1)
+
+
+@pytest.fixture(scope="module")
+def cast():
+    return jax.jit(lambda p, w, d, wm, dm: lidar.raycast(p, w, d, N_BEAMS, MAX_RANGE, wm, dm, MIN_RANGE))
+
+
+def _check(r, h, pose, walls, discs, ws, ds):
+    r_ref, h_ref = raycast_np(pose, walls, discs, N_BEAMS, MAX_RANGE, MIN_RANGE)
+    # map the oracle's compact indices to the padded slots
+    slot = np.concatenate([ws, S_PAD + ds])
+    h_ref = np.where(h_ref >= 0, slot[np.maximum(h_ref, 0)], -1)
+    amb = _ambiguous(pose, walls, discs)
+    r, h = np.asarray(r), np.asarray(h)
+    assert np.all(np.abs(r - r_ref)[~amb] <= 1e-4), np.abs(r - r_ref)[~amb].max()
+    # equal indices where unambiguous: not at endpoints and not where two primitives are within 1e-4 m
+    assert np.mean(h[~amb] == h_ref[~amb]) > 0.995
+    assert r.dtype == np.float32 and h.dtype == np.int32
+    assert np.all((r >= MIN_RANGE) & (r <= MAX_RANGE))
+
+
+def test_random_scenes_match_oracle(cast):
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        pose, walls, discs = _scene(rng)
+        wp, wm, dp, dm, ws, ds = _pad(walls, discs, rng)
+        r, h = cast(jnp.asarray(pose, jnp.float32), jnp.asarray(wp, jnp.float32), jnp.asarray(dp, jnp.float32),
+                    jnp.asarray(wm), jnp.asarray(dm))
+        _check(r, h, pose, walls, discs, ws, ds)
+
+
+def test_vmap_matches_oracle_and_fallback_paths(monkeypatch):
+    """A vmapped batch, once with the default slots and once with 1 slot (forces the exact fallback)."""
+    rng = np.random.default_rng(1)
+    scenes = [_scene(rng) for _ in range(6)]
+    padded = [_pad(w, d, rng) for _, w, d in scenes]
+    poses = jnp.asarray(np.stack([s[0] for s in scenes]), jnp.float32)
+    wp, wm, dp, dm = (jnp.asarray(np.stack([p[k] for p in padded])) for k in range(4))
+    wp, dp = wp.astype(jnp.float32), dp.astype(jnp.float32)
+    for slots in (None, 1):
+        if slots is not None:
+            monkeypatch.setattr(lidar, "MAX_WALLS_PER_SECTOR", slots)
+            monkeypatch.setattr(lidar, "MAX_DISCS_PER_SECTOR", slots)
+        f = jax.jit(jax.vmap(lambda p, w, d, a, b: lidar.raycast(p, w, d, N_BEAMS, MAX_RANGE, a, b, MIN_RANGE)))
+        r, h = f(poses, wp, dp, wm, dm)
+        for i, (pose, walls, discs) in enumerate(scenes):
+            _check(r[i], h[i], pose, walls, discs, padded[i][4], padded[i][5])
+
+
+def test_shared_world_unbatched_walls():
+    """vmap with walls shared by all envs (in_axes None) gives the same as per-env calls."""
+    rng = np.random.default_rng(2)
+    _, walls, discs = _scene(rng)
+    poses = jnp.asarray(np.stack([_scene(rng)[0] for _ in range(3)]), jnp.float32)
+    w, d = jnp.asarray(walls, jnp.float32), jnp.asarray(discs, jnp.float32)
+    rb, hb = jax.vmap(lambda p: lidar.raycast(p, w, d, 90, MAX_RANGE))(poses)
+    for i in range(3):
+        r1, h1 = lidar.raycast(poses[i], w, d, 90, MAX_RANGE)
+        np.testing.assert_allclose(rb[i], r1, atol=1e-5)
+        assert np.mean(np.asarray(hb[i]) == np.asarray(h1)) > 0.98
+
+
+def test_hand_cases():
+    walls = np.array([[2.0, -5.0, 2.0, 5.0]])  # wall x = 2
+    discs = np.array([[0.0, 3.0, 0.5], [-4.0, 0.25, 0.25]])  # beam 180 deg grazes the second disc's rim at y=0
+    r, h = lidar.raycast(jnp.zeros(3), walls, discs, 4, 10.0)
+    np.testing.assert_allclose(r, [2.0, 2.5, 4.0, 10.0], atol=1e-5)
+    assert list(np.asarray(h)) == [0, 1, 2, -1]
+    # a rotated, translated sensor: the wall now at 1 m straight behind (yaw pi)
+    r, h = lidar.raycast(jnp.array([1.0, 0.0, math.pi]), walls, discs, 4, 10.0)
+    np.testing.assert_allclose(r[2], 1.0, atol=1e-5)
+    assert int(h[2]) == 0
+
+
+def test_empty_world_and_masks():
+    r, h = lidar.raycast(jnp.array([1.0, 2.0, 0.3]), np.zeros((0, 4)), np.zeros((0, 3)), 64, 15.0)
+    assert np.all(np.asarray(r) == 15.0) and np.all(np.asarray(h) == -1)
+    # every slot masked: nothing is hit even though the geometry surrounds the sensor
+    walls = np.array([[1.0, -1.0, 1.0, 1.0], [-1.0, -1.0, -1.0, 1.0]])
+    discs = np.array([[0.0, 1.0, 0.3]])
+    r, h = lidar.raycast(jnp.zeros(3), walls, discs, 64, 15.0, np.zeros(2, bool), np.zeros(1, bool))
+    assert np.all(np.asarray(r) == 15.0) and np.all(np.asarray(h) == -1)
+    # the masked first wall is ignored, the second still hit
+    r, h = lidar.raycast(jnp.zeros(3), walls, discs, 4, 15.0, np.array([False, True]), np.zeros(1, bool))
+    assert int(h[2]) == 1 and abs(float(r[2]) - 1.0) < 1e-5 and int(h[0]) == -1
+
+
+def test_inside_disc_and_beyond_range():
+    discs = np.array([[5.0, 0.0, 1.0], [0.1, 0.0, 0.5]])
+    r, h = lidar.raycast(jnp.zeros(3), np.zeros((0, 4)), discs, 8, 20.0, min_range=0.05)
+    assert np.all(np.asarray(r) == np.float32(0.05)) and np.all(np.asarray(h) == 1)
+    r_ref, h_ref = raycast_np(np.zeros(3), np.zeros((0, 4)), discs, 8, 20.0, 0.05)
+    np.testing.assert_allclose(r, r_ref) and np.testing.assert_array_equal(h, h_ref)
+    # a wall farther than max_range is not reported
+    r, h = lidar.raycast(jnp.zeros(3), np.array([[25.0, -1.0, 25.0, 1.0]]), np.zeros((0, 3)), 4, 20.0)
+    assert float(r[0]) == 20.0 and int(h[0]) == -1
+
+
+def test_raycast_points():
+    pts, valid = lidar.raycast_points(jnp.zeros(3), jnp.array([1.0, 2.0, 3.0, 4.0]),
+                                      jnp.array([0, -1, 2, 3], jnp.int32), 4)
+    np.testing.assert_allclose(pts, [[1, 0], [0, 2], [-3, 0], [0, -4]], atol=1e-6)
+    assert list(np.asarray(valid)) == [True, False, True, True]
