@@ -36,8 +36,9 @@ Distance transform
 Both passes are an unrolled chain of minima over the ``N`` candidates (``N^2`` cells x ``N`` terms), which
 XLA:CPU fuses into a single loop without materialising ``N^3``; the values are small integers, so the
 passes run in int16 (twice the SIMD lanes of float32; ``scripts/bench_edt.py`` measures it) for
-``N <= 100`` and int32 above.  The sequential lower-envelope algorithm (Felzenszwalb) is O(N^2) but does
-not vectorise under XLA; see ``scripts/bench_edt.py`` for the measured throughput.
+``N <= 100`` and int32 above.  The cost is 2 N^3 integer min/add per map; O(N^2) exact algorithms
+(Felzenszwalb's lower envelope, Meijster) need a data-dependent stack that does not vectorise under XLA,
+and sequential-scan or log-step doubling column passes measured slower than the fused chain on XLA:CPU.
 """
 
 from __future__ import annotations
