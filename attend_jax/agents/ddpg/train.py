@@ -161,15 +161,18 @@ class Learner:
         tc = self.cfg.train
         return losses.make_update(self.actor.apply, self.critic.apply, tc.twin_critics, tc.policy_delay)
 
-    # ---------------------------------------------------------------- a whole chunk in one program
-    def chunk(self, ts: TrainState, do_update: bool) -> tuple[TrainState, dict[str, jax.Array]]:
-        """``steps_per_chunk`` env steps then (if ``do_update``, static) ``n_updates`` updates, in lax.scan."""
-        _traced(f"chunk_{do_update}")
+    # ---------------------------------------------------------------- a chunk as lax.scan programs
+    def collect_chunk(self, ts: TrainState) -> tuple[TrainState, dict[str, jax.Array]]:
+        """``steps_per_chunk`` env steps in one lax.scan; stats summed over the chunk."""
+        _traced("collect_chunk")
         ts, stats = jax.lax.scan(lambda s, _: self.collect(s), ts, None, length=self.cfg.train.steps_per_chunk)
-        out = {k: jnp.sum(v) for k, v in stats.items()}
-        if do_update and self.n_updates > 0:
-            ts, m = jax.lax.scan(lambda s, _: self.update(s), ts, None, length=self.n_updates)
-            out.update({k: jnp.mean(v) for k, v in m.items()})
+        return ts, {k: jnp.sum(v) for k, v in stats.items()}
+
+    def update_chunk(self, ts: TrainState) -> tuple[TrainState, dict[str, jax.Array]]:
+        """``n_updates`` gradient updates in one lax.scan; metrics averaged, plus ``finite`` () bool."""
+        _traced("update_chunk")
+        ts, m = jax.lax.scan(lambda s, _: self.update(s), ts, None, length=self.n_updates)
+        out = {k: jnp.mean(v) for k, v in m.items()}
         out["finite"] = params_finite(ts.nets)
         return ts, out
 
@@ -234,20 +237,29 @@ def make_learner(cfg: Any, env: Any, n_runs: int = 1) -> Learner:
 def make_chunk_runner(learner: Learner, vmapped: bool = False) -> Callable[[TrainState, bool], tuple]:
     """``run(ts, do_update) -> (ts, metrics)`` for one chunk, following ``train.loop``; donates ``ts``.
 
-    ``vmapped``: ``ts`` has a leading run axis (sweeps) and metrics come back per run.
+    ``"scan"``: the chunk's env steps are one jitted lax.scan and its updates another (two programs,
+    so the collection is compiled once whether or not updates run).  ``"host"``: Python loops over a
+    jitted single env step and a jitted single update.  ``vmapped``: ``ts`` has a leading run axis
+    (sweeps) and metrics come back per run.
     """
     tc = learner.cfg.train
     vm = jax.vmap if vmapped else (lambda f: f)
+    finite = jax.jit(vm(lambda ts: params_finite(ts.nets)))
     if tc.loop == "scan":
-        fns = {
-            flag: jax.jit(vm(lambda ts, flag=flag: learner.chunk(ts, flag)), donate_argnums=0)
-            for flag in (False, True)
-        }
-        return lambda ts, do_update: fns[bool(do_update)](ts)
+        collect_chunk = jax.jit(vm(learner.collect_chunk), donate_argnums=0)
+        update_chunk = jax.jit(vm(learner.update_chunk), donate_argnums=0)
+
+        def run_scan(ts: TrainState, do_update: bool) -> tuple[TrainState, dict[str, jax.Array]]:
+            ts, out = collect_chunk(ts)
+            if do_update and learner.n_updates > 0:
+                ts, m = update_chunk(ts)
+                return ts, {**out, **m}
+            return ts, {**out, "finite": finite(ts)}
+
+        return run_scan
 
     collect = jax.jit(vm(learner.collect), donate_argnums=0)
     update = jax.jit(vm(learner.update), donate_argnums=0)
-    finite = jax.jit(vm(lambda ts: params_finite(ts.nets)))
 
     def run(ts: TrainState, do_update: bool) -> tuple[TrainState, dict[str, jax.Array]]:
         stats = []
@@ -265,6 +277,32 @@ def make_chunk_runner(learner: Learner, vmapped: bool = False) -> Callable[[Trai
         return ts, out
 
     return run
+
+
+_PROGRAMS: dict[Any, tuple] = {}
+"""Jitted (init, run_chunk, eval_fn) per (config without bookkeeping fields, env, eval env): a second
+``train`` call in the same process (a resume, a test) reuses the compiled programs."""
+
+_BOOKKEEPING = ("total_env_steps", "checkpoint_every_chunks", "log_every_chunks", "keep_checkpoints")
+
+
+def _programs(cfg: Any, learner: Learner, eval_env: Any) -> tuple:
+    def build() -> tuple:
+        init = jax.jit(learner.init)
+        eval_fn = jax.jit(lambda actor_p, eval_p: learner.evaluate(eval_env, eval_p, actor_p, cfg.eval.train_trials))
+        return init, make_chunk_runner(learner), eval_fn
+
+    import dataclasses
+
+    key_cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, **{k: 0 for k in _BOOKKEEPING}))
+    key = (key_cfg, learner.env, eval_env)
+    try:
+        hash(key)
+    except TypeError:  # an env that is not hashable: compile afresh
+        return build()
+    if key not in _PROGRAMS:
+        _PROGRAMS[key] = build()
+    return _PROGRAMS[key]
 
 
 def _default_factory() -> Callable:
@@ -304,6 +342,8 @@ def train(
     env_factory(cfg, world=None) -> (env, params); defaults to ``attend_jax.env.make_env``.
     ``resume``: continue exactly from the newest checkpoint in ``out_dir/checkpoints`` (the saved
     ``config.yaml`` must match ``cfg`` except for ``train.total_env_steps``).
+    Evaluation (``cfg.eval.train_trials`` deterministic episodes on ``cfg.env.test_world``) runs every
+    ``cfg.eval.every_steps`` env steps and at the end if it never ran; ``train_trials = 0`` disables it.
     Returns a summary: env_steps, updates, wall_s, env_steps_per_s, last eval metrics, paths.
     Raises :class:`TrainError` for expected problems (bad budget, missing checkpoint, NaN).
     """
@@ -334,7 +374,7 @@ def train(
             raise TrainError(f"--resume: config differs from {out / 'config.yaml'} in {', '.join(diff)}")
     save_config(cfg, out / "config.yaml")
 
-    init = jax.jit(lambda k, p, h: learner.init(k, p, h))
+    init, run_chunk, eval_fn = _programs(cfg, learner, eval_env)
     hparams = losses.hparams_from_config(tc)
     mgr = _checkpoint_manager(ckpt_dir, tc.keep_checkpoints)
     if resume:
@@ -343,8 +383,6 @@ def train(
     else:
         ts = init(jax.random.PRNGKey(tc.seed), env_params, hparams)
 
-    run_chunk = make_chunk_runner(learner)
-    eval_fn = jax.jit(lambda p: learner.evaluate(eval_env, eval_params, p, cfg.eval.train_trials))
     e = tc.n_envs
     chunk_steps = tc.steps_per_chunk * e
     env_steps = int(ts.steps) * e
@@ -392,8 +430,8 @@ def train(
             window["chunks"] = window.get("chunks", 0.0) + 1
             window["update_chunks"] = window.get("update_chunks", 0.0) + float(do_update)
             bar.update(chunk_steps)
-            if cfg.eval.every_steps > 0 and env_steps // cfg.eval.every_steps > prev // cfg.eval.every_steps:
-                last_eval = ev.summarise(jax.device_get(eval_fn(ts.nets.actor)))
+            if cfg.eval.train_trials > 0 and cfg.eval.every_steps > 0 and env_steps // cfg.eval.every_steps > prev // cfg.eval.every_steps:
+                last_eval = ev.summarise(jax.device_get(eval_fn(ts.nets.actor, eval_params)))
                 log({"env_steps": env_steps, **{f"eval/{k}": v for k, v in last_eval.items()}})
             if chunk_idx % tc.log_every_chunks == 0 or env_steps >= tc.total_env_steps:
                 now = time.perf_counter()
@@ -412,8 +450,8 @@ def train(
     if mgr.latest_step() != env_steps:
         save(env_steps)
     mgr.close()
-    if not last_eval:
-        last_eval = ev.summarise(jax.device_get(eval_fn(ts.nets.actor)))
+    if not last_eval and cfg.eval.train_trials > 0:
+        last_eval = ev.summarise(jax.device_get(eval_fn(ts.nets.actor, eval_params)))
     wall = time.perf_counter() - t0
     export_policy(out, learner.spec, jax.device_get(ts.nets.actor), cfg, tuple(env.observation_shape), env.obs_kind)
     return {

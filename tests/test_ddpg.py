@@ -1,0 +1,96 @@
+"""End-to-end DDPG training on the stub env: learning, retracing, exact resume, errors, NaN guard."""
+
+from __future__ import annotations
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+from attend_jax.agents.ddpg import train as tr
+from attend_jax.config import load_config
+from attend_jax.stub_env import make_stub_factory
+
+MAP = (3, 10, 10)  # pool 2 -> 5 x 5 -> one 5 x 5 patch: the smallest map conv_small accepts
+
+TINY = [
+    "train.n_envs=8", "train.batch_size=32", "train.buffer_bytes=2000000", "train.learning_starts=80",
+    "train.steps_per_chunk=5", "train.updates_per_step=1.0", "train.log_every_chunks=2",
+    "train.checkpoint_every_chunks=3", "eval.every_steps=80", "eval.train_trials=8",
+]
+
+
+def _cfg(*extra: str):
+    return load_config(None, [*TINY, *extra])
+
+
+def test_learns_stub_task_past_threshold(tmp_path):
+    # Random actions earn -4/3 per step (-13.3 per 10-step episode), a = 0 earns -2/3 per step (-6.7).
+    cfg = _cfg("train.n_envs=16", "train.total_env_steps=6400", "train.actor_lr=1.0e-3",
+               "train.steps_per_chunk=10", "eval.every_steps=100000", "eval.train_trials=32")
+    summary = tr.train(cfg, tmp_path / "run", env_factory=make_stub_factory(MAP, episode_len=10), progress=False)
+    assert summary["env_steps"] == 6400
+    assert summary["eval"]["return"] > -1.5, summary["eval"]
+    lines = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    assert any("loss/critic_loss" in x for x in lines)
+    for name in ("config.yaml", "policy.npz", "policy.json", "tb"):
+        assert (tmp_path / "run" / name).exists()
+
+
+@pytest.mark.parametrize("loop", ["scan", "host"])
+def test_no_retracing_after_warmup(tmp_path, loop):
+    env_traces: list[int] = []
+    cfg = _cfg(f"train.loop={loop}", "train.total_env_steps=400", "train.network=mlp")
+    tr.train(cfg, tmp_path / "run", env_factory=make_stub_factory((6,), trace_count=env_traces), progress=False)
+    # 10 chunks, 5 evaluations, 3 checkpoints: every jitted body was traced exactly once.
+    if loop == "scan":
+        assert tr.TRACE_COUNTS["collect_chunk"] == 1 and tr.TRACE_COUNTS["update_chunk"] == 1
+    else:
+        assert tr.TRACE_COUNTS["collect"] == 1 and tr.TRACE_COUNTS["update"] == 1
+    assert tr.TRACE_COUNTS["evaluate"] == 1
+    # env.step traces: one per collect trace + one in the evaluation rollout + eval_shape of its info
+    assert len(env_traces) == tr.TRACE_COUNTS["collect"] + 2
+
+
+def test_resume_continues_exactly(tmp_path):
+    factory = make_stub_factory((6,), episode_len=7, terminal_prob=0.05)
+    ext = ["train.network=mlp", "train.twin_critics=true", "train.policy_delay=2", "train.target_noise=0.2",
+           "eval.train_trials=0"]
+    full = _cfg("train.total_env_steps=240", *ext)
+    tr.train(full, tmp_path / "a", env_factory=factory, progress=False)
+    half = _cfg("train.total_env_steps=120", *ext)
+    tr.train(half, tmp_path / "b", env_factory=factory, progress=False)
+    tr.train(full, tmp_path / "b", resume=True, env_factory=factory, progress=False)
+    a = tr.state_to_numpy(tr.load_checkpoint(full, tmp_path / "a", factory))
+    b = tr.state_to_numpy(tr.load_checkpoint(full, tmp_path / "b", factory))
+    assert int(a.steps) == int(b.steps) == 240 // 8
+    flat_a, tree_a = jax.tree_util.tree_flatten(a)
+    flat_b, tree_b = jax.tree_util.tree_flatten(b)
+    assert tree_a == tree_b
+    for x, y in zip(flat_a, flat_b, strict=True):
+        np.testing.assert_array_equal(x, y)
+    pa, pb = np.load(tmp_path / "a" / "policy.npz"), np.load(tmp_path / "b" / "policy.npz")
+    for k in pa.files:
+        np.testing.assert_array_equal(pa[k], pb[k])
+
+
+def test_expected_errors_are_one_line(tmp_path):
+    factory = make_stub_factory((6,))
+    with pytest.raises(tr.TrainError, match="no checkpoint"):
+        tr.train(_cfg("train.network=mlp"), tmp_path / "x", resume=True, env_factory=factory, progress=False)
+    with pytest.raises(tr.TrainError, match="buffer_bytes=1000 is too small"):
+        tr.train(_cfg("train.network=mlp", "train.buffer_bytes=1000"), tmp_path / "y", env_factory=factory,
+                 progress=False)
+    with pytest.raises(tr.TrainError, match="expects a \\(C, N, N\\) map"):
+        tr.train(_cfg("train.network=conv_small"), tmp_path / "z", env_factory=factory, progress=False)
+
+
+def test_nan_guard_stops_and_keeps_last_good_checkpoint(tmp_path):
+    factory = make_stub_factory((6,), reward_scale=1.0e38)  # rewards overflow float32 -> inf/NaN critic
+    cfg = _cfg("train.network=mlp", "train.total_env_steps=400", "train.learning_starts=200",
+               "train.checkpoint_every_chunks=2", "eval.train_trials=0")
+    with pytest.raises(tr.TrainError, match="non-finite.*last good checkpoint: step 160"):
+        tr.train(cfg, tmp_path / "run", env_factory=factory, progress=False)
+    ts = tr.load_checkpoint(cfg, tmp_path / "run", factory)
+    assert bool(tr.params_finite(ts.nets))
