@@ -1,0 +1,15 @@
+"""Numpy-only robot runtime: exported per-state policies -> adaptive attending commands (no JAX import).
+
+``AttendantRuntime.load(DIR)`` reads ``DIR/<walk|stand|sit|talk>/policy.{json,npz}``;
+``runtime.step(ranges, tracks, target_id, t) -> (command, user_state, info)``.  See
+:mod:`attend_jax.runtime.runtime` for the I/O contract and :mod:`attend_jax.runtime.safety` for the limits.
+"""
+
+from attend_jax.runtime.observations_np import ObsInputsNp, ObsParams
+from attend_jax.runtime.runtime import FALLBACK, AttendantRuntime, PolicyRunner, RuntimeConfig, Tracks, state_name
+from attend_jax.runtime.safety import SafetyLayer, SafetyParams
+
+__all__ = [
+    "FALLBACK", "AttendantRuntime", "ObsInputsNp", "ObsParams", "PolicyRunner", "RuntimeConfig", "SafetyLayer",
+    "SafetyParams", "Tracks", "state_name",
+]

@@ -1,0 +1,412 @@
+"""The robot-side attendant: scan + person tracks -> user state -> that state's policy -> safe (v, omega).
+
+Numpy only (``import attend_jax.runtime`` loads no JAX; a test checks it).  One :meth:`AttendantRuntime.step`
+per control period (0.1 s):
+
+1. validate the inputs (below); on any problem return a command ramping to zero and ``info["reason"]``;
+2. classify the target with the paper's cascade (:mod:`attend_jax.classify_np`), smoothed by the HMM forward
+   filter (:mod:`attend_jax.temporal_np`) when ``RuntimeConfig.temporal``;
+3. pick that state's policy (fallbacks below), build its observation from the scan and tracks exactly as the
+   simulator does (:mod:`attend_jax.runtime.observations_np`), run the actor (numpy), scale by the policy's
+   ``action_scale``;
+4. pass the command through the :class:`~attend_jax.runtime.safety.SafetyLayer`.
+
+Policy directory layout (what :meth:`AttendantRuntime.load` reads)
+------------------------------------------------------------------
+::
+
+    DIR/walk/policy.json + policy.npz     # written by attend_jax.export.export_policy
+    DIR/stand/...  DIR/sit/...  DIR/talk/...
+    DIR/policy.json + policy.npz          # optional: one policy for every state without its own folder
+
+A state with no folder of its own uses the first available of :data:`FALLBACK` (stand -> walk; sit and
+talk -> stand, then walk; walk -> stand, sit, talk), then ``DIR/policy.json``.  At least one policy must
+exist.  Each policy may use its own representation and resolution; each builds its own observation.
+
+Inputs of ``step``
+------------------
+* ``ranges``: (n_beams,) float, the raw 360 deg scan in metres, beam k at bearing ``2 pi k / n_beams`` from the
+  robot's heading, counter-clockwise (SPEC "LIDAR").  Ranges >= ``max_range`` mean "no return"; ranges below
+  ``min_range`` are clipped up to it.
+* ``tracks``: :class:`Tracks` or a mapping with the same keys: per person ``ids`` (P,) int, ``pos`` (P, 2) m,
+  ``vel`` (P, 2) m/s (the person's ground velocity expressed in the robot frame, not relative to the
+  robot), ``height`` (P,) m, ``yaw`` (P,) rad (body orientation in the robot frame), and optionally ``stamp``
+  (s, the detections' time on the scan's clock).
+* ``target_id``: the id of the attended person in ``tracks.ids``.
+* ``t``: s, the scan's time stamp (monotonic clock).
+
+Reason codes in ``info["reason"]`` (None when the step was valid): ``scan_type``, ``scan_length``,
+``scan_nonfinite``, ``scan_negative`` (see :mod:`.safety`), ``time_nonfinite``, ``time_not_increasing``
+(``t`` is not later than the previous valid step), ``tracks_malformed`` (missing keys, inconsistent shapes),
+``tracks_stale`` (``t - stamp > max_track_age_s``) or ``tracks_future`` (``stamp - t > max_track_age_s``),
+``target_missing`` (``target_id`` not among the tracks), ``target_nonfinite``, ``command_nonfinite`` and
+``internal_error: ...`` (any exception, caught: the control loop never sees one).  Other persons' tracks
+with non-finite values are dropped (``info["dropped_tracks"]``) rather than stopping the robot.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from attend_jax import classify_np, temporal_np
+from attend_jax.export import load_policy
+from attend_jax.runtime.observations_np import (
+    HIT_NONE,
+    HIT_OTHER,
+    HIT_STATIC,
+    HIT_TARGET,
+    ObsInputsNp,
+    ObsParams,
+    beam_dirs,
+    build_observation,
+)
+from attend_jax.runtime.safety import SafetyLayer, SafetyParams, check_scan
+from attend_jax.user_state import STATE_NAMES, UserState
+
+F32 = np.float32
+
+STATE_ORDER: tuple[str, ...] = ("walk", "stand", "sit", "talk")
+#: per state, the states whose policy it borrows when it has none of its own, in order of preference
+FALLBACK: dict[str, tuple[str, ...]] = {
+    "walk": ("stand", "sit", "talk"),
+    "stand": ("walk", "talk", "sit"),
+    "sit": ("stand", "walk", "talk"),
+    "talk": ("stand", "walk", "sit"),
+}
+
+
+# ----------------------------------------------------------------------------------------------------------
+# The actor
+# ----------------------------------------------------------------------------------------------------------
+
+
+def _relu(x: np.ndarray) -> np.ndarray:
+    return np.maximum(x, F32(0.0))
+
+
+class PolicyRunner:
+    """One exported policy: ``policy.json`` + ``policy.npz`` compiled into a list of numpy ops.
+
+    Same function as :func:`attend_jax.export.run_policy`, but the layer table is resolved once, and a
+    convolution with ``kernel == stride`` (the ``patch`` convs of ``conv_small``) is an exact reshape +
+    matmul instead of a sliding-window einsum.
+    """
+
+    def __init__(self, meta: dict[str, Any], arrays: dict[str, np.ndarray], path: Path | None = None) -> None:
+        self.meta = meta
+        self.path = path
+        self.input_shape: tuple[int, ...] = tuple(meta["input"]["shape"])
+        self.obs_kind: str = meta["input"]["obs_kind"]
+        self.action_scale = np.asarray(meta["action"]["action_scale"], np.float64)  # (2,) m/s, rad/s
+        self.user_state: str | None = meta.get("user_state")
+        self._ops = [self._compile(layer, arrays) for layer in meta["layers"]]
+
+    @classmethod
+    def load(cls, path: str | Path) -> PolicyRunner:
+        meta, arrays = load_policy(path)
+        return cls(meta, arrays, Path(path))
+
+    @staticmethod
+    def _compile(layer: dict[str, Any], arrays: dict[str, np.ndarray]):
+        t = layer["type"]
+        act = {"relu": _relu, "tanh": np.tanh, None: None}[layer.get("activation")]
+        if t == "to_hwc":
+            op = lambda x: x.transpose(0, 2, 3, 1)  # noqa: E731
+        elif t == "avg_pool":
+            f = int(layer["factor"])
+
+            def op(x: np.ndarray, f: int = f) -> np.ndarray:
+                b, h, w, c = x.shape
+                ph, pw = (-h) % f, (-w) % f
+                if ph or pw:
+                    x = np.pad(x, ((0, 0), (0, ph), (0, pw), (0, 0)), mode="edge")
+                return x.reshape(b, (h + ph) // f, f, (w + pw) // f, f, c).mean(axis=(2, 4), dtype=F32)
+        elif t == "conv2d":
+            kern = np.asarray(arrays[layer["kernel"]], F32)  # (k, k, C, F) HWIO
+            bias = np.asarray(arrays[layer["bias"]], F32)
+            k, s = kern.shape[0], int(layer["stride"])
+            if k == s:
+                flat = kern.reshape(-1, kern.shape[-1])  # rows in (kh, kw, c) order
+
+                def op(x: np.ndarray) -> np.ndarray:
+                    b, h, w, c = x.shape
+                    ho, wo = (h - k) // k + 1, (w - k) // k + 1
+                    p = x[:, : ho * k, : wo * k].reshape(b, ho, k, wo, k, c).transpose(0, 1, 3, 2, 4, 5)
+                    return p.reshape(b, ho, wo, k * k * c) @ flat + bias
+            else:
+
+                def op(x: np.ndarray) -> np.ndarray:
+                    win = np.lib.stride_tricks.sliding_window_view(x, (k, k), axis=(1, 2))[:, ::s, ::s]
+                    return np.einsum("bhwcij,ijcf->bhwf", win, kern, optimize=True) + bias
+        elif t == "flatten":
+            op = lambda x: x.reshape(x.shape[0], -1)  # noqa: E731
+        elif t == "dense":
+            kern = np.asarray(arrays[layer["kernel"]], F32)
+            bias = np.asarray(arrays[layer["bias"]], F32)
+            op = lambda x, kern=kern, bias=bias: x @ kern + bias  # noqa: E731
+        else:
+            raise ValueError(f"policy.json: unknown layer type {t!r}")
+        if act is None:
+            return op
+        return lambda x, op=op, act=act: act(op(x))
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """obs (B, *input_shape) float32 -> normalised actions (B, 2) float32 in [-1, 1]."""
+        x = np.asarray(obs, F32)
+        for op in self._ops:
+            x = op(x)
+        return x.astype(F32)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """obs (*input_shape,) -> normalised action (2,) float32 in [-1, 1]."""
+        return self.act_batch(np.asarray(obs, F32)[None])[0]
+
+    def command(self, obs: np.ndarray) -> np.ndarray:
+        """obs -> (v m/s, omega rad/s) float64 (2,) = action * action_scale."""
+        return self.act(obs).astype(np.float64) * self.action_scale
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Inputs
+# ----------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Tracks:
+    """The person tracker's output for one scan, robot frame (x forward, y left)."""
+
+    ids: np.ndarray  # (P,) int64 track ids
+    pos: np.ndarray  # (P, 2) float64 m
+    vel: np.ndarray  # (P, 2) float64 m/s, ground velocity expressed in the robot frame
+    height: np.ndarray  # (P,) float64 m, detected height
+    yaw: np.ndarray  # (P,) float64 rad, body orientation in the robot frame
+    stamp: float | None = None  # s, detection time on the scan's clock (None = the scan's time)
+
+    @classmethod
+    def from_any(cls, obj: Tracks | Mapping[str, Any]) -> Tracks:
+        """A :class:`Tracks` from itself or a mapping with the same keys; raises ``ValueError`` if malformed."""
+        if isinstance(obj, Tracks):
+            d: Mapping[str, Any] = obj.__dict__
+        elif isinstance(obj, Mapping):
+            d = obj
+        else:
+            raise ValueError(f"tracks must be Tracks or a mapping, got {type(obj).__name__}")
+        ids = np.asarray(d["ids"]).reshape(-1)
+        p = ids.shape[0]
+        if ids.dtype.kind not in "iu" and p:
+            raise ValueError("tracks.ids must be integers")
+        pos = np.asarray(d["pos"], np.float64).reshape(p, 2)
+        vel = np.asarray(d["vel"], np.float64).reshape(p, 2)
+        height = np.asarray(d["height"], np.float64).reshape(p)
+        yaw = np.asarray(d["yaw"], np.float64).reshape(p)
+        stamp = d.get("stamp")
+        return cls(ids.astype(np.int64), pos, vel, height, yaw, None if stamp is None else float(stamp))
+
+
+@dataclass(frozen=True)
+class RuntimeConfig:
+    """Settings of :class:`AttendantRuntime` (defaults = the simulator's config defaults)."""
+
+    n_beams: int = 720  # beams per 360 deg scan (SPEC "LIDAR")
+    min_range: float = 0.05  # m, ranges are clipped up to this
+    max_range: float = 20.0  # m, a range at or above this is "no return"
+    obs: ObsParams = field(default_factory=ObsParams)  # observation parameters policy.json does not carry
+    safety: SafetyParams | None = None  # None = SafetyParams() with v_max, w_max from policy.json's action_scale
+    temporal: bool = True  # smooth the cascade with the HMM forward filter
+    hmm: temporal_np.HmmTables = field(default_factory=temporal_np.HmmTables)
+    cascade: classify_np.CascadeParams = field(default_factory=classify_np.CascadeParams)
+    max_track_age_s: float = 0.3  # s, tracks older (or newer) than this relative to the scan are stale
+    static_height_m: float = 2.5  # m, OI height of a hit not on a person (the simulator's wall height)
+    label_tol_m: float = 0.10  # m, OI: a hit within person_radius + this of a track belongs to that person
+
+
+def _empty_info() -> dict[str, Any]:
+    return {"reason": None, "policy": None, "state_raw": None, "requested": None, "stop": False,
+            "dropped_tracks": 0, "d_fwd": math.nan, "d_back": math.nan}
+
+
+class AttendantRuntime:
+    """Adaptive attending from exported per-state policies; see the module docstring for the I/O contract.
+
+    Example (a simulation loop drives it the same way)::
+
+        rt = AttendantRuntime.load("runs/policies")            # DIR/walk, DIR/stand, ...
+        cmd, state, info = rt.step(scan, {"ids": ids, "pos": pos, "vel": vel, "height": h, "yaw": yaw},
+                                   target_id=0, t=time.monotonic())
+        v, omega = cmd                                          # m/s, rad/s, already safety-limited
+    """
+
+    def __init__(self, policies: dict[str, PolicyRunner], config: RuntimeConfig = RuntimeConfig()) -> None:
+        if not policies:
+            raise ValueError("AttendantRuntime needs at least one policy")
+        self.policies = policies
+        self.config = config
+        self.state_policy: dict[UserState, PolicyRunner] = {}
+        self.state_policy_name: dict[UserState, str] = {}
+        for st in UserState:
+            name = STATE_NAMES[st]
+            for cand in (name, *FALLBACK[name], "default"):
+                if cand in policies:
+                    self.state_policy[st] = policies[cand]
+                    self.state_policy_name[st] = cand
+                    break
+        scale = next(iter(policies.values())).action_scale
+        safety = config.safety or SafetyParams(v_max=float(scale[0]), w_max=float(scale[1]),
+                                               min_range=config.min_range, max_range=config.max_range)
+        self.safety = SafetyLayer(safety)
+        self._dirs = beam_dirs(config.n_beams)
+        self.reset()
+
+    @classmethod
+    def load(cls, directory: str | Path, config: RuntimeConfig = RuntimeConfig()) -> AttendantRuntime:
+        """Read ``DIR/<state>/policy.{json,npz}`` (and/or ``DIR/policy.*``); see the module docstring."""
+        d = Path(directory)
+        policies: dict[str, PolicyRunner] = {}
+        for name in STATE_ORDER:
+            if (d / name / "policy.json").exists():
+                policies[name] = PolicyRunner.load(d / name)
+        if (d / "policy.json").exists():
+            policies["default"] = PolicyRunner.load(d)
+        if not policies:
+            raise FileNotFoundError(f"{d}: no policy.json in {', '.join(STATE_ORDER)}/ or the folder itself")
+        return cls(policies, config)
+
+    def reset(self) -> None:
+        """Forget the filter belief, the previous command and the last time stamp (a new attending run)."""
+        self.belief = temporal_np.init_belief()
+        self.state: UserState | None = None
+        self.last_t: float | None = None
+        self.safety.reset()
+
+    # -- helpers -------------------------------------------------------------------------------------------
+    def _invalid(self, info: dict[str, Any], reason: str) -> tuple[np.ndarray, UserState | None, dict[str, Any]]:
+        v, w = self.safety.stop()
+        info["reason"] = reason
+        info["stop"] = True
+        return np.array([v, w]), self.state, info
+
+    def _label_hits(self, hit_xy: np.ndarray, hit_valid: np.ndarray, tracks: Tracks, ti: int
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """OI only: what each beam hit, from the tracks (the simulator knows it; a robot must infer it)."""
+        c = self.config
+        kind = np.where(hit_valid, HIT_STATIC, HIT_NONE).astype(np.int32)
+        height = np.where(hit_valid, F32(c.static_height_m), F32(0.0)).astype(F32)
+        if tracks.ids.shape[0]:
+            d = np.linalg.norm(hit_xy[:, None, :] - tracks.pos[None, :, :].astype(F32), axis=-1)  # (n, P)
+            near = (d <= c.obs.person_radius + c.label_tol_m) & hit_valid[:, None]
+            nearest = np.argmin(np.where(near, d, np.inf), axis=1)
+            on_person = near.any(axis=1)
+            kind = np.where(on_person, np.where(nearest == ti, HIT_TARGET, HIT_OTHER), kind).astype(np.int32)
+            height = np.where(on_person, tracks.height[nearest].astype(F32), height).astype(F32)
+        return kind, height
+
+    # -- the control step ----------------------------------------------------------------------------------
+    def step(self, ranges: Any, tracks: Tracks | Mapping[str, Any], target_id: int, t: float
+             ) -> tuple[np.ndarray, UserState | None, dict[str, Any]]:
+        """One control period.  Returns ``(command (2,) float64 [v m/s, omega rad/s], user state, info)``.
+
+        Never raises: any problem gives a command ramping to zero and ``info["reason"]`` (module docstring).
+        ``user state`` is the (filtered) state used this step, or the last one on an invalid step (None
+        before the first valid step).
+        """
+        info = _empty_info()
+        try:
+            return self._step(ranges, tracks, target_id, t, info)
+        except Exception as e:  # the control loop must never see an exception
+            return self._invalid(info, f"internal_error: {type(e).__name__}: {e}")
+
+    def _step(self, ranges: Any, tracks_in: Any, target_id: int, t: float, info: dict[str, Any]
+              ) -> tuple[np.ndarray, UserState | None, dict[str, Any]]:
+        c = self.config
+        r, reason = check_scan(ranges, c.n_beams)
+        if reason:
+            return self._invalid(info, reason)
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            return self._invalid(info, "time_nonfinite")
+        if not math.isfinite(t):
+            return self._invalid(info, "time_nonfinite")
+        if self.last_t is not None and t <= self.last_t:
+            return self._invalid(info, "time_not_increasing")
+        try:
+            tracks = Tracks.from_any(tracks_in)
+        except (KeyError, ValueError, TypeError):
+            return self._invalid(info, "tracks_malformed")
+        if tracks.stamp is not None:
+            if not math.isfinite(tracks.stamp) or t - tracks.stamp > c.max_track_age_s:
+                return self._invalid(info, "tracks_stale")
+            if tracks.stamp - t > c.max_track_age_s:
+                return self._invalid(info, "tracks_future")
+        hits = np.flatnonzero(tracks.ids == target_id) if target_id is not None else np.zeros(0, int)
+        if hits.shape[0] == 0:
+            return self._invalid(info, "target_missing")
+        ti = int(hits[0])
+        finite = (np.isfinite(tracks.pos).all(axis=1) & np.isfinite(tracks.vel).all(axis=1)
+                  & np.isfinite(tracks.height) & np.isfinite(tracks.yaw))
+        if not finite[ti]:
+            return self._invalid(info, "target_nonfinite")
+        keep = finite.copy()
+        info["dropped_tracks"] = int((~finite).sum())
+        if not keep.all():
+            idx = np.flatnonzero(keep)
+            ti = int(np.flatnonzero(idx == ti)[0])
+            tracks = Tracks(tracks.ids[idx], tracks.pos[idx], tracks.vel[idx], tracks.height[idx],
+                            tracks.yaw[idx], tracks.stamp)
+        self.last_t = t
+
+        # 1. the scan, as the simulator delivers it: clipped ranges, "no return" at max_range
+        r = np.clip(r, F32(c.min_range), F32(c.max_range))
+        hit_valid = r < F32(c.max_range)
+        cos_b, sin_b = self._dirs
+        hit_xy = np.stack([r * cos_b, r * sin_b], axis=-1)
+
+        # 2. the user state
+        others = np.arange(tracks.ids.shape[0]) != ti
+        o_pos, o_vel, o_yaw = tracks.pos[others], tracks.vel[others], tracks.yaw[others]
+        ev = classify_np.cascade_evidence(tracks.pos[ti], tracks.vel[ti], tracks.height[ti], tracks.yaw[ti],
+                                          o_pos, o_yaw, np.ones(o_pos.shape[0], bool), c.cascade)
+        raw = UserState(int(classify_np.state_from_evidence(ev)))
+        info["state_raw"] = raw
+        if c.temporal:
+            self.belief, s = temporal_np.forward_step(self.belief, ev, c.hmm, self.safety.params.dt)
+            self.state = UserState(int(s))
+        else:
+            self.state = raw
+
+        # 3. that state's policy
+        policy = self.state_policy[self.state]
+        info["policy"] = self.state_policy_name[self.state]
+        kind = policy.obs_kind
+        if kind == "oi":
+            hit_kind, hit_height = self._label_hits(hit_xy, hit_valid, tracks, ti)
+        else:  # only OI reads them
+            hit_kind, hit_height = np.zeros(c.n_beams, np.int32), np.zeros(c.n_beams, F32)
+        inp = ObsInputsNp(
+            ranges=r, hit_kind=hit_kind, hit_height=hit_height, hit_xy=hit_xy, hit_valid=hit_valid,
+            target_pos=tracks.pos[ti].astype(F32), target_vel=tracks.vel[ti].astype(F32), target_valid=True,
+            others_pos=o_pos.astype(F32), others_vel=o_vel.astype(F32), others_valid=np.ones(o_pos.shape[0], bool),
+        )
+        obs = build_observation(kind, inp, policy.input_shape, c.obs)
+        req = policy.command(obs)
+        info["requested"] = req
+        info["action"] = req / policy.action_scale
+
+        # 4. safety
+        v, w, flags = self.safety.filter(float(req[0]), float(req[1]), hit_xy, hit_valid)
+        info.update(flags)
+        return np.array([v, w]), self.state, info
+
+
+def state_name(state: UserState | int) -> str:
+    """Config name (``walk`` | ``stand`` | ``sit`` | ``talk``) of a user state."""
+    return STATE_NAMES[UserState(int(state))]
+
+
+__all__ = ["FALLBACK", "AttendantRuntime", "PolicyRunner", "RuntimeConfig", "Tracks", "state_name"]
