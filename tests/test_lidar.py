@@ -13,6 +13,7 @@ from attend_jax import lidar
 from attend_jax.reference import raycast_np
 
 N_BEAMS = 720
+_jcast = jax.jit(lidar.raycast, static_argnums=(3,))  # n_beams static; one compile per shape
 S_PAD, C_PAD = 24, 16  # every random scene is padded to these, so the jitted scan compiles once
 MAX_RANGE, MIN_RANGE = 20.0, 0.05
 
@@ -107,9 +108,9 @@ def test_shared_world_unbatched_walls():
     _, walls, discs = _scene(rng)
     poses = jnp.asarray(np.stack([_scene(rng)[0] for _ in range(3)]), jnp.float32)
     w, d = jnp.asarray(walls, jnp.float32), jnp.asarray(discs, jnp.float32)
-    rb, hb = jax.vmap(lambda p: lidar.raycast(p, w, d, 90, MAX_RANGE))(poses)
+    rb, hb = jax.jit(jax.vmap(lambda p: lidar.raycast(p, w, d, 90, MAX_RANGE)))(poses)
     for i in range(3):
-        r1, h1 = lidar.raycast(poses[i], w, d, 90, MAX_RANGE)
+        r1, h1 = _jcast(poses[i], w, d, 90, MAX_RANGE)
         np.testing.assert_allclose(rb[i], r1, atol=1e-5)
         assert np.mean(np.asarray(hb[i]) == np.asarray(h1)) > 0.98
 
@@ -117,36 +118,36 @@ def test_shared_world_unbatched_walls():
 def test_hand_cases():
     walls = np.array([[2.0, -5.0, 2.0, 5.0]])  # wall x = 2
     discs = np.array([[0.0, 3.0, 0.5], [-4.0, 0.25, 0.25]])  # beam 180 deg grazes the second disc's rim at y=0
-    r, h = lidar.raycast(jnp.zeros(3), walls, discs, 4, 10.0)
+    r, h = _jcast(jnp.zeros(3), walls, discs, 4, 10.0)
     np.testing.assert_allclose(r, [2.0, 2.5, 4.0, 10.0], atol=1e-5)
     assert list(np.asarray(h)) == [0, 1, 2, -1]
     # a rotated, translated sensor: the wall now at 1 m straight behind (yaw pi)
-    r, h = lidar.raycast(jnp.array([1.0, 0.0, math.pi]), walls, discs, 4, 10.0)
+    r, h = _jcast(jnp.array([1.0, 0.0, math.pi]), walls, discs, 4, 10.0)
     np.testing.assert_allclose(r[2], 1.0, atol=1e-5)
     assert int(h[2]) == 0
 
 
 def test_empty_world_and_masks():
-    r, h = lidar.raycast(jnp.array([1.0, 2.0, 0.3]), np.zeros((0, 4)), np.zeros((0, 3)), 64, 15.0)
+    r, h = _jcast(jnp.array([1.0, 2.0, 0.3]), np.zeros((0, 4)), np.zeros((0, 3)), 64, 15.0)
     assert np.all(np.asarray(r) == 15.0) and np.all(np.asarray(h) == -1)
     # every slot masked: nothing is hit even though the geometry surrounds the sensor
     walls = np.array([[1.0, -1.0, 1.0, 1.0], [-1.0, -1.0, -1.0, 1.0]])
     discs = np.array([[0.0, 1.0, 0.3]])
-    r, h = lidar.raycast(jnp.zeros(3), walls, discs, 64, 15.0, np.zeros(2, bool), np.zeros(1, bool))
+    r, h = _jcast(jnp.zeros(3), walls, discs, 64, 15.0, np.zeros(2, bool), np.zeros(1, bool))
     assert np.all(np.asarray(r) == 15.0) and np.all(np.asarray(h) == -1)
     # the masked first wall is ignored, the second still hit
-    r, h = lidar.raycast(jnp.zeros(3), walls, discs, 4, 15.0, np.array([False, True]), np.zeros(1, bool))
+    r, h = _jcast(jnp.zeros(3), walls, discs, 4, 15.0, np.array([False, True]), np.zeros(1, bool))
     assert int(h[2]) == 1 and abs(float(r[2]) - 1.0) < 1e-5 and int(h[0]) == -1
 
 
 def test_inside_disc_and_beyond_range():
     discs = np.array([[5.0, 0.0, 1.0], [0.1, 0.0, 0.5]])
-    r, h = lidar.raycast(jnp.zeros(3), np.zeros((0, 4)), discs, 8, 20.0, min_range=0.05)
+    r, h = _jcast(jnp.zeros(3), np.zeros((0, 4)), discs, 8, 20.0, min_range=0.05)
     assert np.all(np.asarray(r) == np.float32(0.05)) and np.all(np.asarray(h) == 1)
     r_ref, h_ref = raycast_np(np.zeros(3), np.zeros((0, 4)), discs, 8, 20.0, 0.05)
     np.testing.assert_allclose(r, r_ref) and np.testing.assert_array_equal(h, h_ref)
     # a wall farther than max_range is not reported
-    r, h = lidar.raycast(jnp.zeros(3), np.array([[25.0, -1.0, 25.0, 1.0]]), np.zeros((0, 3)), 4, 20.0)
+    r, h = _jcast(jnp.zeros(3), np.array([[25.0, -1.0, 25.0, 1.0]]), np.zeros((0, 3)), 4, 20.0)
     assert float(r[0]) == 20.0 and int(h[0]) == -1
 
 
