@@ -28,24 +28,27 @@ Brute force tests every beam against every primitive: 720 x ~70 pairs per scan, 
 2. **Angular intervals in beam units.**  Each primitive covers an interval of beam indices (a wall: its
    endpoints' bearings; a disc: centre bearing +- asin((r + tol)/d)).  Whether a beam is covered is two
    comparisons against a per-sector offset.
-3. **Sectors and occlusion bounds.**  The beams are grouped into sectors of :data:`SECTOR_BEAMS` beams.  Per
-   sector an upper bound on every beam's range comes from any primitive covering the whole sector (a wall:
-   the larger of its ranges on the sector's first and last beam, since ``p / cos`` is unimodal; a disc: its
-   centre distance) and from ``max_range``.  A primitive is a candidate of the sector only if it overlaps the
-   sector and its lower bound there (a wall: its line's nearest point over the sector, or the segment's
-   distance from the sensor if larger; a disc: ``d - r``) does not exceed that upper bound.  Everything else
-   is occluded, out of range or elsewhere, and is never tested against the sector's beams.
-4. **Fixed-size candidate lists.**  Up to :data:`MAX_WALLS_PER_SECTOR` walls and :data:`MAX_DISCS_PER_SECTOR`
-   discs per sector are compacted into slots; only those are intersected with the sector's beams, so the
-   per-scan work is ``n_beams x (Kw + Kd)`` pairs instead of ``n_beams x (S + C)``.
-5. **Exact fallback.**  A scan in which some sector has more candidates than slots is recomputed by dense brute
+3. **Sectors, nearest first.**  The beams are grouped into sectors of :data:`SECTOR_BEAMS` beams.  Per
+   (sector, primitive) an overlap test and a lower bound on the range the primitive can give in the sector
+   (a wall: its line's nearest point over the sector, or the segment's distance from the sensor if larger;
+   a disc: ``d - r``).  Primitives farther than ``max_range`` are dropped outright.
+4. **Fixed-size candidate lists.**  Per sector the :data:`MAX_WALLS_PER_SECTOR` walls and
+   :data:`MAX_DISCS_PER_SECTOR` discs with the smallest lower bounds are picked (value and index packed in
+   one int32 key, so each pick is one max-reduction); only those are intersected with the sector's beams,
+   so the per-scan work is ``n_beams x (Kw + Kd)`` pairs instead of ``n_beams x (S + C)``.  The result is
+   exact when the next left-out candidate's lower bound is beyond the farthest range found in the sector
+   (then it, and everything behind it, is occluded).
+5. **Exact fallback.**  A scan in which that check fails for some sector is recomputed by dense brute
    force, so the result is always exact.  Unbatched this is a ``lax.cond``.  Under ``jax.vmap`` a
    ``custom_vmap`` rule keeps the condition unbatched: the few overflowing envs (up to 1/32 of the batch) are
    gathered and brute-forced alone; only if more overflow is the whole batch brute-forced.  Nested vmaps stay
    correct but the inner condition becomes a select (both paths computed).
 
-Measured on this 2-core CPU (``scripts/bench_raycast.py``) the culled scan is several times faster than the dense
-one; the sector size and slot counts were chosen by that benchmark on an indoor scene of 40 walls and 32 discs.
+Measured with ``scripts/bench_raycast.py`` (indoor hall, 40 walls, 32 discs, 720 beams, 2 shared CPU cores)
+the culled scan is 5-7x faster than the dense one and needs the fallback in ~0.02 % of scans.  Slots (8, 6)
+with 16-beam sectors were chosen by that benchmark: (3, 3) overflowed in 55 % of scans, (5, 4) in 13 %,
+12-beam sectors with (6, 4) in 1.5 %; an earlier variant that bounded candidates by a fully covering wall
+(and compacted them with a cumsum, slow on XLA:CPU) overflowed in 16 %.
 """
 
 from __future__ import annotations
@@ -280,7 +283,7 @@ def _raycast_culled(pose, walls, discs, wall_mask, disc_mask, max_range, min_ran
     return rng, hit, overflow
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _make_raycast(n_beams: int):
     dense = functools.partial(_raycast_dense, n_beams=n_beams)
     culled = functools.partial(_raycast_culled, n_beams=n_beams)

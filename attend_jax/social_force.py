@@ -29,7 +29,6 @@ Acceleration of person a (all quantities in m, s):
 
 from __future__ import annotations
 
-
 import jax
 import jax.numpy as jnp
 from flax import struct

@@ -18,9 +18,10 @@ _sf = jax.jit(social_force)
 NO_WALL = (np.zeros((1, 4)), np.zeros(1, bool))
 NO_DISC = (np.zeros((1, 3)), np.zeros(1, bool))
 FAR = np.array([100.0, 100.0])
+FAR_ROBOT = (FAR, np.zeros(2))  # robot far away, at rest
 
 
-def _acc(pos, vel, goal, speed, active=None, walls=NO_WALL, discs=NO_DISC, robot=(FAR, np.zeros(2)),
+def _acc(pos, vel, goal, speed, active=None, walls=NO_WALL, discs=NO_DISC, robot=FAR_ROBOT,
          repels=False, params=PRM):
     pos = np.asarray(pos, float)
     active = np.ones(len(pos), bool) if active is None else np.asarray(active)
