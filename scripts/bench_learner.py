@@ -1,0 +1,147 @@
+"""Learner benchmark: batched actor inference and DDPG update throughput on this machine.
+
+    python scripts/bench_learner.py --json                       # default network, N = 50
+    python scripts/bench_learner.py --json --network pool_mlp --compare-loops
+
+Prints ``{"actor_obs_per_s": x, "update_samples_per_s": {"32": x, "256": x, "1024": x}, "compile_s": x, ...}``.
+The update path is the real one: uint8 replay sampling + dequantisation, critic and actor steps, Polyak
+targets, gradient clipping, ``updates_per_chunk`` updates per jitted call (``--loop scan``: one lax.scan
+program; ``--loop host``: one jitted update per call).  The replay is filled from a stub env with the
+real map shape (the update's cost does not depend on the values).  ``compile_s`` is the compile time of
+the actor forward plus the update program at the first batch size; steady-state times exclude it and
+end with ``jax.block_until_ready``.
+
+Measured (2 shared CPU cores, jax 0.9.2, N = 50, scan loop, actor batch 1024):
+
+=============  =========  ======================  =================  ======================
+network        actor/s    update samples/s (256)  scan vs host (256)  notes
+=============  =========  ======================  =================  ======================
+conv3x32       2.4k       -                       -                   prototype-like, XLA conv
+conv_strided   28k        3.9k host / 1.1k scan   scan 3.7x slower    XLA conv in lax.scan
+conv_small     84k        20-25k                  scan 1.25x faster   pool 2 + 5x5 patch matmul
+pool_mlp       150k       38-51k                  scan 1.35x faster   pool 5 + MLP
+=============  =========  ======================  =================  ======================
+
+(ranges: the two cores were shared with other jobs; see the report for the final run.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from attend_jax.agents.ddpg import losses, replay  # noqa: E402
+from attend_jax.agents.ddpg.networks import DEFAULT_NETWORK  # noqa: E402
+from attend_jax.agents.ddpg.train import make_learner  # noqa: E402
+from attend_jax.config import load_config  # noqa: E402
+from attend_jax.stub_env import make_stub_factory  # noqa: E402
+
+
+def _time(fn, n: int) -> float:
+    t = time.perf_counter()
+    for _ in range(n):
+        out = fn()
+    jax.block_until_ready(out)
+    return (time.perf_counter() - t) / n
+
+
+def bench(network: str, resolution: int, batches: list[int], actor_batch: int, n_envs: int, buffer_mb: int,
+          updates_per_call: int, loop: str, repeats: int) -> dict:
+    shape = (3, resolution, resolution)
+    compile_s = 0.0
+    out: dict = {"network": network, "resolution": resolution, "loop": loop, "jax": jax.__version__,
+                 "device": jax.devices()[0].device_kind, "update_samples_per_s": {}}
+    factory = make_stub_factory(shape)
+    # actor inference
+    cfg = load_config(None, [f"train.network={network}", f"train.n_envs={n_envs}", "train.learning_starts=0",
+                             f"train.buffer_bytes={buffer_mb * 2**20}", f"train.batch_size={batches[0]}"])
+    env, params = factory(cfg)
+    learner = make_learner(cfg, env)
+    actor_p = learner.actor.init(jax.random.PRNGKey(0), jnp.zeros((1, *shape)))
+    obs = jnp.asarray(np.random.default_rng(0).uniform(0, 1.4, (actor_batch, *shape)).astype(np.float32))
+    fwd = jax.jit(learner.actor.apply)
+    t = time.perf_counter()
+    jax.block_until_ready(fwd(actor_p, obs))
+    compile_s += time.perf_counter() - t
+    out["actor_obs_per_s"] = actor_batch / _time(lambda: fwd(actor_p, obs), repeats)
+
+    for i, b in enumerate(batches):
+        cfg = load_config(None, [f"train.network={network}", f"train.n_envs={n_envs}", "train.learning_starts=0",
+                                 f"train.buffer_bytes={buffer_mb * 2**20}", f"train.batch_size={b}",
+                                 f"train.steps_per_chunk={updates_per_call}", "train.updates_per_step=1.0",
+                                 f"train.loop={loop}"])
+        env, params = factory(cfg)
+        learner = make_learner(cfg, env)
+        ts = jax.jit(learner.init)(jax.random.PRNGKey(0), params, losses.hparams_from_config(cfg.train))
+        # mark every row valid so no sample is masked (the cost is identical either way)
+        ts = ts.replace(buffer=ts.buffer.replace(valid=jnp.ones_like(ts.buffer.valid),
+                                                 count=jnp.full_like(ts.buffer.count, learner.rows)))
+        if loop == "scan":
+            step = jax.jit(learner.update_chunk, donate_argnums=0)
+            calls = 1
+        else:
+            step = jax.jit(learner.update, donate_argnums=0)
+            calls = updates_per_call
+        t = time.perf_counter()
+        ts, _ = step(ts)
+        jax.block_until_ready(ts)
+        if i == 0:
+            compile_s += time.perf_counter() - t
+        holder = [ts]
+
+        def run() -> jax.Array:
+            s = holder[0]
+            for _ in range(calls):
+                s, _ = step(s)
+            holder[0] = s
+            return s.updates
+
+        dt = _time(run, repeats)
+        out["update_samples_per_s"][str(b)] = b * updates_per_call / dt
+        out.setdefault("replay_rows_per_env", learner.rows)
+        del ts, holder
+    out["compile_s"] = compile_s
+    out["replay_bytes_per_transition"] = replay.row_bytes(shape, "ldm", 2)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--network", default=DEFAULT_NETWORK)
+    ap.add_argument("--resolution", type=int, default=50)
+    ap.add_argument("--batches", default="32,256,1024")
+    ap.add_argument("--actor-batch", type=int, default=1024, help="observations per actor call")
+    ap.add_argument("--n-envs", type=int, default=1024, help="replay env slots")
+    ap.add_argument("--buffer-mb", type=int, default=256)
+    ap.add_argument("--updates-per-call", type=int, default=16)
+    ap.add_argument("--loop", choices=["scan", "host"], default="scan")
+    ap.add_argument("--compare-loops", action="store_true", help="also run the other loop at batch 256")
+    ap.add_argument("--repeats", type=int, default=3)
+    a = ap.parse_args()
+    batches = [int(x) for x in a.batches.split(",")]
+    res = bench(a.network, a.resolution, batches, a.actor_batch, a.n_envs, a.buffer_mb, a.updates_per_call,
+                a.loop, a.repeats)
+    if a.compare_loops:
+        other = "host" if a.loop == "scan" else "scan"
+        o = bench(a.network, a.resolution, [256], a.actor_batch, a.n_envs, a.buffer_mb, a.updates_per_call,
+                  other, a.repeats)
+        res[f"update_samples_per_s_{other}"] = o["update_samples_per_s"]
+    if a.json:
+        print(json.dumps(res))
+    else:
+        for k, v in res.items():
+            print(f"{k}: {v}")
+
+
+if __name__ == "__main__":
+    main()
