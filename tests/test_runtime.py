@@ -165,6 +165,10 @@ def test_temporal_filter_matches_offline_sequence(policy_dir):
         states.append(int(s))
         evidence.append([walking, k > 30, False])
     want = temporal_np.filter_sequence(np.array(evidence))
+    belief = temporal_np.init_belief()
+    for e in evidence:
+        belief, _ = temporal_np.forward_step(belief, np.array(e), temporal_np.HmmTables())
+    np.testing.assert_allclose(rt.belief, belief, atol=1e-9)
     assert states == want.tolist()
     assert states[25] == UserState.STANDING  # the glitch is filtered out ...
     raw = classify_np.state_from_evidence(np.array(evidence))

@@ -162,8 +162,13 @@ def local_maps(
     if bool(target_valid):
         out[1] = rasterise_capsules(np.asarray(target_pos, F32)[None], np.asarray(target_vel, F32)[None],
                                     np.ones(1, bool), resolution, window_m, t_pred_s, person_radius)[0]
-    if others_valid.any():
-        sel = others_valid
+    # Cull capsules whose bounding box (segment +- radius, padded by a cell for rounding) misses the window:
+    # they cannot cover a cell centre, and skipping them is most of the cost in a crowd.
+    end = others_pos + others_vel * F32(t_pred_s)
+    reach = F32(window_m / 2.0 + person_radius + window_m / resolution)
+    near = (np.minimum(others_pos, end) <= reach).all(axis=1) & (np.maximum(others_pos, end) >= -reach).all(axis=1)
+    sel = others_valid & near
+    if sel.any():
         out[2] = rasterise_capsules(others_pos[sel], others_vel[sel], np.ones(int(sel.sum()), bool), resolution,
                                     window_m, t_pred_s, person_radius).any(axis=0)
     return out

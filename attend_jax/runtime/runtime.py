@@ -126,7 +126,9 @@ class PolicyRunner:
                 ph, pw = (-h) % f, (-w) % f
                 if ph or pw:
                     x = np.pad(x, ((0, 0), (0, ph), (0, pw), (0, 0)), mode="edge")
-                return x.reshape(b, (h + ph) // f, f, (w + pw) // f, f, c).mean(axis=(2, 4), dtype=F32)
+                # sum then scale: the same mean to float32 rounding (<< the 1e-5 parity), several times faster
+                y = x.reshape(b, (h + ph) // f, f, (w + pw) // f, f, c).sum(axis=4).sum(axis=2)
+                return y * F32(1.0 / (f * f))
         elif t == "conv2d":
             kern = np.asarray(arrays[layer["kernel"]], F32)  # (k, k, C, F) HWIO
             bias = np.asarray(arrays[layer["bias"]], F32)
@@ -261,6 +263,8 @@ class AttendantRuntime:
                                                min_range=config.min_range, max_range=config.max_range)
         self.safety = SafetyLayer(safety)
         self._dirs = beam_dirs(config.n_beams)
+        self._log_a = temporal_np.transition_log(config.hmm.switch_prob, safety.dt)  # (4, 4)
+        self._log_p, self._log_q = temporal_np.emission_log(config.hmm.p_bits)  # (4, 3) each
         self.reset()
 
     @classmethod
@@ -276,6 +280,17 @@ class AttendantRuntime:
         if not policies:
             raise FileNotFoundError(f"{d}: no policy.json in {', '.join(STATE_ORDER)}/ or the folder itself")
         return cls(policies, config)
+
+    def _filter(self, evidence: np.ndarray) -> int:
+        """One HMM forward step (``temporal_np.forward_step`` with its tables precomputed at construction)."""
+        pred = self.belief[:, None] + self._log_a  # (4, 4)
+        m = pred.max(axis=0)
+        post = m + np.log(np.exp(pred - m).sum(axis=0))
+        e = np.asarray(evidence, np.float64)
+        post = post + (e * self._log_p + (1.0 - e) * self._log_q).sum(axis=-1)
+        m = post.max()
+        self.belief = post - (m + math.log(float(np.exp(post - m).sum())))
+        return int(np.argmax(self.belief))
 
     def reset(self) -> None:
         """Forget the filter belief, the previous command and the last time stamp (a new attending run)."""
@@ -375,8 +390,7 @@ class AttendantRuntime:
         raw = UserState(int(classify_np.state_from_evidence(ev)))
         info["state_raw"] = raw
         if c.temporal:
-            self.belief, s = temporal_np.forward_step(self.belief, ev, c.hmm, self.safety.params.dt)
-            self.state = UserState(int(s))
+            self.state = UserState(self._filter(ev))
         else:
             self.state = raw
 
