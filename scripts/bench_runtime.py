@@ -34,8 +34,11 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from attend_jax.export import export_policy  # noqa: E402
-from attend_jax.runtime import AttendantRuntime, PolicyRunner  # noqa: E402
-from attend_jax.runtime import maps_np  # noqa: E402
+from attend_jax.runtime import (  # noqa: E402
+    AttendantRuntime,
+    PolicyRunner,
+    maps_np,  # noqa: E402
+)
 
 N_BEAMS = 720
 

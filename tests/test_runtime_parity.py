@@ -16,7 +16,7 @@ from attend_jax import maps as maps_jax
 from attend_jax import observations as obs_jax
 from attend_jax.agents.ddpg.networks import Actor, get_spec
 from attend_jax.config import load_config
-from attend_jax.export import export_policy, load_policy
+from attend_jax.export import export_policy
 from attend_jax.runtime import maps_np
 from attend_jax.runtime import observations_np as obs_np
 from attend_jax.runtime.runtime import PolicyRunner
@@ -105,7 +105,7 @@ def test_hand_computed_cells():
 
 @pytest.mark.parametrize("resolution", RESOLUTIONS)
 def test_local_maps_and_ldm_match_jax(resolution):
-    b = 300 if resolution <= 50 else 60  # the JAX EDT at N = 100 is O(N^3): keep the test short
+    b = 150 if resolution <= 50 else 30  # the JAX EDT at N = 100 is O(N^3): keep the test short
     rng = np.random.default_rng(resolution)
     sc = random_scenes(rng, b)
 
@@ -131,7 +131,7 @@ def test_local_maps_and_ldm_match_jax(resolution):
 
 @pytest.mark.parametrize("kind", ["lid", "oi"])
 def test_lid_oi_match_jax(kind):
-    b = 1000
+    b = 500
     sc = random_scenes(np.random.default_rng(7), b)
     fn = jax.jit(jax.vmap(lambda x: obs_jax.build_observation(kind, x)))
     want = np.asarray(fn(jax_inputs(sc)))

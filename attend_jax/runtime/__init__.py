@@ -6,7 +6,14 @@
 """
 
 from attend_jax.runtime.observations_np import ObsInputsNp, ObsParams
-from attend_jax.runtime.runtime import FALLBACK, AttendantRuntime, PolicyRunner, RuntimeConfig, Tracks, state_name
+from attend_jax.runtime.runtime import (
+    FALLBACK,
+    AttendantRuntime,
+    PolicyRunner,
+    RuntimeConfig,
+    Tracks,
+    state_name,
+)
 from attend_jax.runtime.safety import SafetyLayer, SafetyParams
 
 __all__ = [
