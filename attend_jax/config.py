@@ -114,7 +114,7 @@ class ScenarioConfig:
     walk_on_s: float = 3.0  # s the target walks on after a dwell before "goal"
     sit_turn_s: float = 1.5  # s to turn to the chair's facing before sitting
     sit_down_s: float = 1.0  # s for the height to drop from standing to seated
-    dwell_after_m: float = 4.0  # m walked along the route before a stand dwell starts
+    seat_arrive_m: float = 0.9  # m, the target reaches a seat within this (the chair body repels walkers)
 
 
 @dataclass(frozen=True)

@@ -45,7 +45,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from attend_jax import observations, rewards
+from attend_jax import lidar, observations, rewards
 from attend_jax.config import Config, ConfigError
 from attend_jax.params import EnvStatic, SimParams, check_config
 from attend_jax.perception import PerceptionParams
@@ -97,7 +97,7 @@ class AttendEnv:
         pose = state.robot.pose
         rel = to_body_frame(det.pos, pose)
         relv = rotate_to_body(det.vel, pose[2])
-        hit_xy, hit_valid = observations.scan_points(sensing.ranges, sensing.hit, s.n_beams)
+        hit_xy, hit_valid = lidar.raycast_points(pose, sensing.ranges, sensing.hit, s.n_beams)
         inputs = observations.ObsInputs(
             ranges=sensing.ranges, hit_kind=sensing.hit_kind, hit_height=sensing.hit_height, hit_xy=hit_xy,
             hit_valid=hit_valid, target_pos=rel[0], target_vel=relv[0], target_valid=det.valid[0],
@@ -106,7 +106,8 @@ class AttendEnv:
         return observations.build_observation(
             s.obs_kind, inputs, resolution=s.resolution, window_m=sp.window_m, t_pred_s=sp.t_pred_s,
             person_radius=sp.person_radius, max_range=sp.lidar_max_range, k_others=s.k_others,
-            oi_height=s.oi_height, oi_width=s.oi_width)
+            oi_height=s.oi_height, oi_width=s.oi_width, oi_camera_height_m=sp.oi_camera_height_m,
+            oi_vfov_deg=sp.oi_vfov_deg)
 
     def reward_terms(self, state: EnvState, collision: jax.Array, lost: jax.Array,
                      params: EnvParams) -> dict[str, jax.Array]:

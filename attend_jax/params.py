@@ -7,7 +7,6 @@ over it): speeds, dwell times, noise levels.  Units are in the comments; default
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import jax
@@ -74,6 +73,7 @@ class SimParams:
     frac_standing: jax.Array
     frac_talking: jax.Array
     waypoint_tol_m: jax.Array  # m
+    seat_arrive_m: jax.Array  # m
     stand_min_s: jax.Array  # s
     stand_max_s: jax.Array
     sit_min_s: jax.Array
@@ -87,6 +87,8 @@ class SimParams:
     sit_down_s: jax.Array  # s
     window_m: jax.Array  # m, local-map side (also used by the "observed" test of the lost event)
     t_pred_s: jax.Array  # s
+    oi_camera_height_m: jax.Array  # m
+    oi_vfov_deg: jax.Array  # deg
 
     @classmethod
     def from_config(cls, cfg: Config) -> SimParams:
@@ -104,11 +106,13 @@ class SimParams:
             height_mean=f(p.height_mean), height_std=f(p.height_std),
             seated_height_mean=f(p.seated_height_mean), seated_height_std=f(p.seated_height_std),
             frac_standing=f(p.frac_standing), frac_talking=f(p.frac_talking), waypoint_tol_m=f(p.waypoint_tol_m),
+            seat_arrive_m=f(s.seat_arrive_m),
             stand_min_s=f(s.stand_min_s), stand_max_s=f(s.stand_max_s), sit_min_s=f(s.sit_min_s),
             sit_max_s=f(s.sit_max_s), talk_min_s=f(s.talk_min_s), talk_max_s=f(s.talk_max_s),
             talk_dist_min_m=f(s.talk_dist_min_m), talk_dist_max_m=f(s.talk_dist_max_m), walk_on_s=f(s.walk_on_s),
             sit_turn_s=f(s.sit_turn_s), sit_down_s=f(s.sit_down_s), window_m=f(cfg.obs.window_m),
-            t_pred_s=f(cfg.obs.t_pred_s),
+            t_pred_s=f(cfg.obs.t_pred_s), oi_camera_height_m=f(cfg.obs.oi_camera_height_m),
+            oi_vfov_deg=f(cfg.obs.oi_vfov_deg),
         )
 
 
@@ -138,5 +142,5 @@ def check_config(cfg: Config) -> None:
             raise ConfigError(f"scenario.{lo}: must not exceed scenario.{hi}")
     if cfg.robot.v_max <= 0 or cfg.robot.w_max <= 0:
         raise ConfigError("robot.v_max/w_max: must be > 0")
-    if not math.isclose(cfg.obs.window_m, cfg.obs.window_m) or cfg.obs.window_m <= 0:
-        raise ConfigError("obs.window_m: must be > 0 m")
+    if cfg.obs.window_m <= 0:
+        raise ConfigError(f"obs.window_m: must be > 0 m, got {cfg.obs.window_m}")

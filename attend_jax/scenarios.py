@@ -173,9 +173,12 @@ def target_update(tgt: TargetState, people: PeopleState, sp: SimParams, static: 
     dt = sp.dt
     pos = people.pos[0]
     wp = tgt.plan[tgt.idx]
-    arrived = jnp.linalg.norm(wp - pos) < sp.waypoint_tol_m
-    last = tgt.idx >= tgt.plan_len - 1
     ev = tgt.plan_event[tgt.idx]
+    # a seat lies in front of its chair body, whose obstacle force keeps a walker ~0.5 m off: the target
+    # "arrives" at a seat within seat_arrive_m and is then led onto it during the turn
+    tol = jnp.where(ev == EV_SIT, sp.seat_arrive_m, sp.waypoint_tol_m)
+    arrived = jnp.linalg.norm(wp - pos) < tol
+    last = tgt.idx >= tgt.plan_len - 1
     walking = (tgt.phase == PH_WALK) | (tgt.phase == PH_DONE)
     t = tgt.phase_t + dt
 
@@ -232,8 +235,12 @@ def target_update(tgt: TargetState, people: PeopleState, sp: SimParams, static: 
     pos_new = jnp.where(in_turn, turn_pos, pos)
     dwell_yaw = jnp.where(tgt.dwell_kind == EV_STAND, yaw0, face)
     yaw_new = jnp.where(in_turn, turn_yaw, jnp.where(in_dwell | in_standup, dwell_yaw, yaw0))
-    # entering a dwell: snap orientation toward the face angle for talk (the person turns to its partner)
-    yaw_new = jnp.where(start_dwell & (ev == EV_TALK), face, yaw_new)
+    # talking: target and partner (slot 1) turn to face each other where they actually stand
+    talking = ((phase == PH_DWELL) & (dwell_kind == EV_TALK)) if static.max_people > 1 else jnp.bool_(False)
+    d_tp = people.pos[1] - pos_new
+    to_partner = jnp.arctan2(d_tp[1], d_tp[0])
+    yaw_new = jnp.where(talking, to_partner, yaw_new)
+    partner_yaw = jnp.where(talking, wrap_angle(to_partner + jnp.pi), people.yaw[1])
 
     hs, hsit = people.stand_height[0], people.seat_height[0]
     down = jnp.clip(phase_t / sp.sit_down_s, 0.0, 1.0)
@@ -257,7 +264,7 @@ def target_update(tgt: TargetState, people: PeopleState, sp: SimParams, static: 
     vel0 = jnp.where(held, 0.0, people.vel[0])
     people = people.replace(
         pos=people.pos.at[0].set(pos_new), vel=people.vel.at[0].set(vel0),
-        yaw=people.yaw.at[0].set(yaw_new), height=people.height.at[0].set(height),
+        yaw=people.yaw.at[0].set(yaw_new).at[1].set(partner_yaw), height=people.height.at[0].set(height),
     )
     tgt = tgt.replace(idx=new_idx.astype(jnp.int32), phase=phase.astype(jnp.int32), phase_t=phase_t,
                       dwell_kind=dwell_kind.astype(jnp.int32), dwell_len=dwell_len, dwells_left=dwells_left,

@@ -1,0 +1,230 @@
+"""Env API, events, auto-reset, scenario timelines and rollout invariants."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from attend_jax.config import ConfigError, load_config
+from attend_jax.env import make_env
+from attend_jax.scenarios import PH_DONE
+from attend_jax.sim import physics_step, reset_physics
+from attend_jax.user_state import UserState
+
+
+@functools.lru_cache(maxsize=None)
+def _env(scenario: str = "walk", kind: str = "lid", extra: tuple[str, ...] = ()):
+    cfg = load_config("configs/base.yaml", [f"env.user_state={scenario}", f"obs.kind={kind}", *extra])
+    return make_env(cfg) + (cfg,)
+
+
+@functools.lru_cache(maxsize=None)
+def _phys_rollout(scenario: str, n_envs: int, n_steps: int, seed: int = 0):
+    """Physics-only rollout with the robot standing still; returns per-step (user_state, height, pos...)."""
+    env, params, _ = _env(scenario)
+    phys, static = params.physics, env.static
+
+    @jax.jit
+    def run(key):
+        keys = jax.random.split(key, n_envs)
+        st = jax.vmap(lambda k: reset_physics(k, phys, static)[0])(keys)
+
+        def body(st, k):
+            ks = jax.random.split(k, n_envs)
+            cmd = jnp.zeros((n_envs, 2))
+            st, _, ev = jax.vmap(physics_step, in_axes=(0, 0, 0, None, None))(ks, st, cmd, phys, static)
+            rec = dict(user=st.target.user_state, height=st.people.height[:, 0], pos=st.people.pos,
+                       vel=st.people.vel, active=st.people.active, goal=st.target.goal,
+                       phase=st.target.phase, yaw=st.people.yaw)
+            return st, rec
+
+        return jax.lax.scan(body, st, jax.random.split(key, n_steps))
+
+    return jax.device_get(run(jax.random.key(seed)))
+
+
+def test_reset_step_shapes_and_jit() -> None:
+    env, params, _ = _env("walk", "ldm")
+    obs, st = jax.jit(env.reset)(jax.random.key(0), params)
+    assert obs.shape == (3, 50, 50) and obs.dtype == jnp.float32
+    obs2, st2, r, term, trunc, info = jax.jit(env.step)(jax.random.key(1), st, jnp.zeros(2), params)
+    assert obs2.shape == obs.shape and r.shape == () and term.dtype == jnp.bool_ and trunc.dtype == jnp.bool_
+    assert set(info["reward_terms"]) == {"relative_position", "trans_acc", "rot_acc", "heading", "episode_end"}
+    assert info["final_observation"].shape == obs.shape
+    assert np.isfinite(np.asarray(obs2)).all()
+
+
+@pytest.mark.parametrize("kind,shape", [("lm", (3, 25, 25)), ("lid", (720 + 4 + 20,)), ("oi", (3, 32, 360))])
+def test_observation_kinds(kind: str, shape: tuple) -> None:
+    env, params, _ = _env("walk", kind, ("obs.resolution=25",))
+    obs, _ = env.reset(jax.random.key(0), params)
+    assert obs.shape == shape == env.observation_shape
+
+
+def test_robot_starts_behind_visible_target() -> None:
+    env, params, _ = _env("walk")
+    keys = jax.random.split(jax.random.key(3), 64)
+    st, sensing = jax.vmap(lambda k: reset_physics(k, params.physics, env.static))(keys)
+    d = np.linalg.norm(np.asarray(st.people.pos[:, 0] - st.robot.pose[:, :2]), axis=-1)
+    assert (d > 0.55).all() and (d < 1.6).all()
+    assert np.asarray(sensing.visible[:, 0]).mean() > 0.95
+
+
+def test_time_limit_truncates_not_terminates() -> None:
+    env, params, _ = _env("walk", "lid", ("env.time_limit_s=0.5", "env.lost_after_s=5.0"))
+    obs, st = env.reset(jax.random.key(0), params)
+    step = jax.jit(env.step)
+    for i in range(5):
+        obs, st, r, term, trunc, info = step(jax.random.key(10 + i), st, jnp.zeros(2), params)
+        if i < 4:
+            assert not bool(trunc)
+    assert bool(trunc) and not bool(term)
+    assert int(st.steps) == 0, "auto-reset must start a fresh episode"
+
+
+def test_collision_terminates_and_autoresets_fresh() -> None:
+    env, params, _ = _env("walk", "lid", ("env.lost_after_s=100.0",))
+    obs, st = env.reset(jax.random.key(0), params)
+    # put a wall right in front of the robot: teleport the robot next to the outer wall, facing it
+    st = st.replace(robot=st.robot.replace(pose=jnp.array([0.45, 10.0, jnp.pi], jnp.float32)))
+    step = jax.jit(env.step)
+    ended = False
+    for i in range(20):
+        obs, nxt, r, term, trunc, info = step(jax.random.key(i), st, jnp.array([1.0, 0.0]), params)
+        if bool(term):
+            ended = True
+            assert bool(info["collision"]) and not bool(trunc)
+            assert float(info["reward_terms"]["episode_end"]) == pytest.approx(-10.0)
+            assert int(nxt.steps) == 0 and float(nxt.t) == 0.0
+            assert not np.allclose(np.asarray(info["final_observation"]), np.asarray(obs))
+            break
+        st = nxt
+    assert ended
+
+
+def test_lost_after_one_second_when_target_leaves_view() -> None:
+    env, params, _ = _env("walk", "lid")
+    obs, st = env.reset(jax.random.key(5), params)
+    # move the robot far from the target (still inside the world): the target is out of the window
+    far = st.people.pos[0] + jnp.array([0.0, 0.0])
+    st = st.replace(robot=st.robot.replace(pose=jnp.array([26.0, 18.0, 0.0], jnp.float32)))
+    del far
+    step = jax.jit(env.step)
+    lost_at = None
+    for i in range(20):
+        obs, st, r, term, trunc, info = step(jax.random.key(i), st, jnp.zeros(2), params)
+        if bool(term):
+            lost_at = i + 1
+            assert bool(info["lost"])
+            break
+    assert lost_at == 10  # 1.0 s at dt = 0.1 s
+
+
+def test_same_key_same_episode_and_fresh_keys_differ() -> None:
+    env, params, _ = _env("walk")
+    a = env.reset(jax.random.key(7), params)[1]
+    b = env.reset(jax.random.key(7), params)[1]
+    c = env.reset(jax.random.key(8), params)[1]
+    assert np.array_equal(np.asarray(a.people.pos), np.asarray(b.people.pos))
+    assert not np.array_equal(np.asarray(a.people.pos), np.asarray(c.people.pos))
+
+
+def _runs(user: np.ndarray, value: int) -> list[int]:
+    """Lengths of consecutive runs of ``value`` in a 1-D sequence."""
+    out, n = [], 0
+    for u in user:
+        if u == value:
+            n += 1
+        elif n:
+            out.append(n)
+            n = 0
+    if n:
+        out.append(n)
+    return out
+
+
+def test_stand_scenario_timeline() -> None:
+    rec = _phys_rollout("stand", 16, 450)[1]
+    user = np.asarray(rec["user"])  # (T, B)
+    for b in range(user.shape[1]):
+        runs = _runs(user[:, b], UserState.STANDING)
+        if not runs:
+            continue
+        # one stop of 5-20 s (the run may be cut by the 45 s horizon)
+        assert len(runs) == 1 and 49 <= runs[0] <= 201
+    assert (user == UserState.STANDING).any(axis=0).mean() > 0.7
+
+
+def test_sit_scenario_height_drops_and_recovers() -> None:
+    rec = _phys_rollout("sit", 16, 450)[1]
+    user, h = np.asarray(rec["user"]), np.asarray(rec["height"])
+    sat = (user == UserState.SITTING).any(axis=0)
+    assert sat.mean() > 0.7
+    for b in np.nonzero(sat)[0]:
+        s = user[:, b] == UserState.SITTING
+        assert h[s, b].min() < 0.55 * 1.71  # seated height below the classifier threshold
+        assert h[0, b] > 1.4  # standing height at the start
+        runs = _runs(user[:, b], UserState.SITTING)
+        assert len(runs) == 1 and runs[0] >= 100  # 10-30 s dwell + stand-up
+
+
+def test_talk_scenario_partner_faces_target() -> None:
+    rec = _phys_rollout("talk", 16, 450)[1]
+    user, pos, yaw = np.asarray(rec["user"]), np.asarray(rec["pos"]), np.asarray(rec["yaw"])
+    talked = (user == UserState.TALKING).any(axis=0)
+    assert talked.mean() > 0.7
+    for b in np.nonzero(talked)[0]:
+        t = np.nonzero(user[:, b] == UserState.TALKING)[0][5]
+        d = pos[t, b, 1] - pos[t, b, 0]
+        dist = np.linalg.norm(d)
+        assert 0.5 < dist < 2.0
+        # each faces the other within 30 deg
+        to_partner = np.arctan2(d[1], d[0])
+        err_t = np.angle(np.exp(1j * (yaw[t, b, 0] - to_partner)))
+        err_p = np.angle(np.exp(1j * (yaw[t, b, 1] - to_partner - np.pi)))
+        assert abs(err_t) < np.radians(30) and abs(err_p) < np.radians(30)
+
+
+def test_combined_scenario_order() -> None:
+    rec = _phys_rollout("combined", 8, 900)[1]
+    user = np.asarray(rec["user"])
+    order_ok = 0
+    for b in range(user.shape[1]):
+        seq = [int(u) for i, u in enumerate(user[:, b]) if i == 0 or u != user[i - 1, b]]
+        compact = [s for s in seq if s != UserState.WALKING]
+        # stand, (turn = standing), sit, talk in this order
+        if compact[:4] == [UserState.STANDING, UserState.STANDING, UserState.SITTING, UserState.TALKING]:
+            order_ok += 1
+    assert order_ok >= 6
+
+
+def test_rollout_invariants_60s() -> None:
+    """60 s (600 steps) of 256 envs: no NaN, nobody inside a wall, speeds within limits."""
+    _, rec = _phys_rollout("walk", 256, 600, seed=1)
+    pos, vel, active = np.asarray(rec["pos"]), np.asarray(rec["vel"]), np.asarray(rec["active"])
+    assert np.isfinite(pos).all() and np.isfinite(vel).all()
+    speed = np.linalg.norm(vel, axis=-1)
+    assert speed[active].max() <= 1.3 * 1.8 + 1e-4
+    from attend_jax.world import load_world
+
+    w = load_world("configs/worlds/env1.yaml")
+    p = pos[active]
+    xmin, ymin, xmax, ymax = w.bounds
+    assert (p[:, 0] > xmin).all() and (p[:, 0] < xmax).all() and (p[:, 1] > ymin).all() and (p[:, 1] < ymax).all()
+    # distance of every active person to every wall segment stays positive (no one inside a wall)
+    a, b = w.walls[:, :2], w.walls[:, 2:]
+    ab = b - a
+    sub = p[:: max(1, len(p) // 20000)]
+    t = np.clip(np.einsum("nsk,sk->ns", sub[:, None] - a[None], ab) / np.sum(ab * ab, -1), 0, 1)
+    d = np.linalg.norm(sub[:, None] - (a[None] + t[..., None] * ab[None]), axis=-1)
+    assert d.min() > 0.05
+
+
+def test_config_cross_checks() -> None:
+    cfg = load_config("configs/base.yaml", ["env.crowd_max=20"])
+    with pytest.raises(ConfigError, match="env.crowd_min/crowd_max"):
+        make_env(cfg)
