@@ -16,6 +16,7 @@ TINY = ["train.n_envs=8", "train.batch_size=32", "train.buffer_bytes=4000000", "
         "train.total_env_steps=1600"]
 
 
+@pytest.mark.slow  # ~25-50 s on 2 shared cores, almost all of it compiling the vmapped programs
 def test_sweep_table_and_learning_rate_effect(tmp_path):
     cfg = load_config(None, TINY)
     grid = parse_grid(["train.actor_lr=0.0,3.0e-3"])

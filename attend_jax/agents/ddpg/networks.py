@@ -84,8 +84,19 @@ NETWORKS: dict[str, NetSpec] = {
         head_hidden=256,
         map_input=True,
     ),
-    # Pool the smooth LDM 2x (5 cm -> 10 cm cells), then a 5 x 5 patch conv (50 cm patches) as a matmul.
+    # Pool the smooth LDM 2x (5 cm -> 10 cm cells), then a 5 x 5 patch conv (50 cm patches, 16 features
+    # each) as a matmul: 5 x 5 x 16 = 400 features.  The default (see DEFAULT_NETWORK).
     "conv_small": NetSpec(
+        trunk=(
+            {"kind": "pool", "factor": 2},
+            {"kind": "conv", "features": 16, "kernel": 5, "stride": 5, "impl": "patch"},
+            {"kind": "flatten"},
+        ),
+        head_hidden=256,
+        map_input=True,
+    ),
+    # conv_small with 32 features per patch (800 trunk features): ~1.75x slower updates.
+    "conv_small32": NetSpec(
         trunk=(
             {"kind": "pool", "factor": 2},
             {"kind": "conv", "features": 32, "kernel": 5, "stride": 5, "impl": "patch"},

@@ -283,7 +283,9 @@ _PROGRAMS: dict[Any, tuple] = {}
 """Jitted (init, run_chunk, eval_fn) per (config without bookkeeping fields, env, eval env): a second
 ``train`` call in the same process (a resume, a test) reuses the compiled programs."""
 
-_BOOKKEEPING = ("total_env_steps", "checkpoint_every_chunks", "log_every_chunks", "keep_checkpoints")
+_MAX_PROGRAMS = 4
+_BOOKKEEPING = ("total_env_steps", "learning_starts", "checkpoint_every_chunks", "log_every_chunks",
+                "keep_checkpoints")  # host-side only: they do not change the compiled programs
 
 
 def _programs(cfg: Any, learner: Learner, eval_env: Any) -> tuple:
@@ -301,6 +303,8 @@ def _programs(cfg: Any, learner: Learner, eval_env: Any) -> tuple:
     except TypeError:  # an env that is not hashable: compile afresh
         return build()
     if key not in _PROGRAMS:
+        while len(_PROGRAMS) >= _MAX_PROGRAMS:  # envs hashed by identity would otherwise pile up
+            _PROGRAMS.pop(next(iter(_PROGRAMS)))
         _PROGRAMS[key] = build()
     return _PROGRAMS[key]
 
