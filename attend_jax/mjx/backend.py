@@ -130,7 +130,8 @@ class MJXBackend:
         """(2,) float32 measured forward speed [m/s] and yaw rate [rad/s] of the chassis."""
         qv = d.qvel
         yaw = d.qpos[self.q_yaw]
-        v = jnp.cos(yaw) * qv[self.q_x] + jnp.sin(yaw) * qv[self.q_y]  # slide dofs share the qpos order here
+        # no free / ball joints: every joint has one qpos and one dof, so the addresses coincide
+        v = jnp.cos(yaw) * qv[self.q_x] + jnp.sin(yaw) * qv[self.q_y]
         return jnp.stack([v, qv[self.q_yaw]]).astype(jnp.float32)
 
     def reset(self, pose: jax.Array, people_pos: jax.Array, people_active: jax.Array | None = None,
@@ -146,7 +147,8 @@ class MJXBackend:
             dz = jnp.asarray(self.disc_z)[:, None]
             mocap = mocap.at[self.disc_mocap].set(jnp.concatenate([jnp.asarray(disc_xy, jnp.float32), dz], 1))
         d = d.replace(qpos=qpos, mocap_pos=mocap)
-        return mjx.forward(self.model, d)
+        # kinematics only (geom/site poses for the first scan): the first mjx.step runs the full forward pass
+        return mjx.kinematics(self.model, d)
 
     def wheel_targets(self, cmd: jax.Array) -> jax.Array:
         """(2,) command (v [m/s], omega [rad/s]) -> (2,) wheel speeds (left, right) [rad/s]."""
