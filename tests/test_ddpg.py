@@ -35,7 +35,8 @@ def test_learns_stub_task_past_threshold_without_retracing(tmp_path):
     assert summary["env_steps"] == 6400
     assert summary["eval"]["return"] > -1.5, summary["eval"]
     # 40 chunks (collect-only and collect+update), 4 evaluations, 3 checkpoints: each body traced once.
-    assert tr.TRACE_COUNTS == {"collect_chunk": 1, "collect": 1, "update_chunk": 1, "update": 1, "evaluate": 1}
+    assert tr.TRACE_COUNTS == {"collect_chunk": 1, "collect": 1, "update_chunk": 1, "update_step": 1,
+                               "evaluate": 1}
     assert len(env_traces) == 3  # collect + the evaluation rollout + eval_shape of its info
     lines = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
     assert any("loss/critic_loss" in x for x in lines)
@@ -49,7 +50,7 @@ def test_host_loop_does_not_retrace(tmp_path):
     cfg = _cfg("train.loop=host", "train.total_env_steps=400", "train.network=mlp")
     tr.train(cfg, tmp_path / "run", env_factory=make_stub_factory((6,), trace_count=env_traces), progress=False)
     # 10 chunks of 5 single-step calls + 5 single-update calls, 5 evaluations: each traced once.
-    assert tr.TRACE_COUNTS == {"collect": 1, "update": 1, "evaluate": 1}
+    assert tr.TRACE_COUNTS == {"collect": 1, "update": 1, "update_step": 1, "evaluate": 1}
     assert len(env_traces) == 3
 
 

@@ -150,11 +150,16 @@ class Learner:
     # ---------------------------------------------------------------- one gradient update
     def update(self, ts: TrainState) -> tuple[TrainState, dict[str, jax.Array]]:
         _traced("update")
-        tc = self.cfg.train
-        rng, k_sample, k_upd = jax.random.split(ts.rng, 3)
-        batch = replay.sample(ts.buffer, k_sample, tc.batch_size, self.obs_kind)
-        nets, metrics = self._update_fn(ts.nets, ts.hparams, batch, k_upd, ts.updates)
-        return ts.replace(nets=nets, rng=rng, updates=ts.updates + 1), metrics
+        (nets, rng, updates), metrics = self._update_carry((ts.nets, ts.rng, ts.updates), ts.hparams, ts.buffer)
+        return ts.replace(nets=nets, rng=rng, updates=updates), metrics
+
+    def _update_carry(self, carry: tuple, hp: losses.HParams, buffer: replay.Replay) -> tuple[tuple, dict]:
+        _traced("update_step")
+        nets, rng, updates = carry
+        rng, k_sample, k_upd = jax.random.split(rng, 3)
+        batch = replay.sample(buffer, k_sample, self.cfg.train.batch_size, self.obs_kind)
+        nets, metrics = self._update_fn(nets, hp, batch, k_upd, updates)
+        return (nets, rng, updates + 1), metrics
 
     @property
     def _update_fn(self) -> Callable:
@@ -169,12 +174,19 @@ class Learner:
         return ts, {k: jnp.sum(v) for k, v in stats.items()}
 
     def update_chunk(self, ts: TrainState) -> tuple[TrainState, dict[str, jax.Array]]:
-        """``n_updates`` gradient updates in one lax.scan; metrics averaged, plus ``finite`` () bool."""
+        """``n_updates`` gradient updates in one lax.scan; metrics averaged, plus ``finite`` () bool.
+
+        Only (nets, rng, counter) are the scan carry; the replay buffer is a loop constant, so XLA never
+        has to carry (and possibly copy) hundreds of MB through the loop."""
         _traced("update_chunk")
-        ts, m = jax.lax.scan(lambda s, _: self.update(s), ts, None, length=self.n_updates)
+        carry, m = jax.lax.scan(
+            lambda c, _: self._update_carry(c, ts.hparams, ts.buffer),
+            (ts.nets, ts.rng, ts.updates), None, length=self.n_updates,
+        )
+        nets, rng, updates = carry
         out = {k: jnp.mean(v) for k, v in m.items()}
-        out["finite"] = params_finite(ts.nets)
-        return ts, out
+        out["finite"] = params_finite(nets)
+        return ts.replace(nets=nets, rng=rng, updates=updates), out
 
     # ---------------------------------------------------------------- evaluation
     def evaluate(self, eval_env: Any, eval_params: Any, actor_params: Any, n_trials: int) -> dict[str, Any]:
