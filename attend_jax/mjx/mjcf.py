@@ -33,8 +33,11 @@ with each other, which also keeps MJX from generating useless pairs).
 Ray groups (``geom_group``): walls, discs and people are group 0 (what the LIDAR sees); the robot is
 group 1 and the floor group 2, both excluded from the scan.
 
-Numbers (``MJXRobotSpec`` defaults; see the derivations there): total robot mass 32 kg, linear acceleration
-limit 1.0 m/s^2, angular acceleration limit about 5.4 rad/s^2, wheel radius 0.08 m, track 0.40 m.
+Numbers (``MJXRobotSpec`` defaults; see the derivations there): total robot mass 32 kg (chassis 30 kg as a
+solid 0.30 m cylinder, I_zz = 1.35 kg m^2, two 1 kg wheels), wheel radius 0.08 m, track 0.40 m, wheel torque
+limit 1.31 N m -> linear acceleration limit 1.0 m/s^2 and on-the-spot angular acceleration limit 4.5 rad/s^2.
+Both wheels share the torque limit, so while the robot accelerates at the linear limit it cannot also
+change its yaw rate (the motors saturate, as on a real base without a software acceleration profile).
 """
 
 from __future__ import annotations
@@ -80,7 +83,7 @@ class MJXRobotSpec:
     max_linear_accel: float = 1.0  # m/s^2, acceleration limit that the wheel torque limit produces
     servo_time_const: float = 0.05  # s, velocity-servo time constant below the torque limit (sets kv)
     wheel_friction: float = 1.0  # Coulomb friction wheel-floor (rubber on floor)
-    lrf_offset: float = 0.25  # m, LRF sites at (+a, +a)/sqrt(2)*... : distance from the centre on the diagonals
+    lrf_offset: float = 0.25  # m, distance of each LRF from the centre, on the +45 / -135 deg diagonals
     lrf_height: float = 0.35  # m above the floor (below chair / pillar / person tops)
     lrf_fov: float = 1.5 * math.pi  # rad, 270 deg per LRF (Hokuyo UST-20LX)
     person_height: float = 1.6  # m, cylindrical part of the person capsule (the LRF only needs it > lrf_height)
