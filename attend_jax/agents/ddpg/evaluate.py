@@ -1,6 +1,6 @@
 """Deterministic (noise-free) evaluation rollouts, reusable by the evaluation script.
 
-Case ``i`` resets with ``jax.random.PRNGKey(seed0 + i)`` (the protocol's "case i = seed i") and its step
+Case ``i`` resets with ``jax.random.key(i)`` (the protocol's "case i = seed i") and its step
 ``t`` uses ``fold_in(that key, t + 1)``, so a case is the same episode whatever the batch it runs in.
 Each case runs one episode: its return and reward terms are summed up to and including the step that
 ended it; the env's auto-reset after that is ignored.
@@ -43,7 +43,7 @@ def rollout_cases(
     ``collision`` / ``lost`` / ``time_limit`` (K,) bool, ``ended`` (K,) bool (False: still running at
     ``max_steps``), ``reward_terms`` dict of (K,) float32 sums.  Pure; jit or vmap it as needed.
     """
-    keys = jax.vmap(jax.random.PRNGKey)(case_ids)
+    keys = jax.vmap(jax.random.key)(case_ids)  # typed keys; same bits as PRNGKey(i)
     obs, state = jax.vmap(env.reset, in_axes=(0, None))(keys, env_params)
     k = case_ids.shape[0]
     zeros = jnp.zeros((k,), jnp.float32)

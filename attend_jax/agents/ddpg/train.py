@@ -96,7 +96,7 @@ class Learner:
             critic_opt=losses.ADAM.init(critic_p),
         )
         e = tc.n_envs
-        obs, env_state = jax.vmap(self.env.reset, in_axes=(0, None))(jax.random.split(k_reset, e), env_params)
+        obs, env_state = jax.vmap(self.env.reset, in_axes=(0, None))(env_keys(k_reset, e), env_params)
         return TrainState(
             nets=nets,
             hparams=hparams,
@@ -122,7 +122,7 @@ class Learner:
         noise = ts.noise - hp.ou_theta * ts.noise + hp.ou_sigma * jax.random.normal(k_noise, (e, a_dim))
         action = jnp.clip(self.actor.apply(ts.nets.actor, ts.obs) + noise, -1.0, 1.0)
         obs, env_state, reward, term, trunc, info = jax.vmap(self.env.step, in_axes=(0, 0, 0, None))(
-            jax.random.split(k_env, e), ts.env_state, action, ts.env_params
+            env_keys(k_env, e), ts.env_state, action, ts.env_params
         )
         done = term | trunc
         next_obs = jnp.where(
@@ -199,6 +199,14 @@ class Learner:
             jnp.arange(n_trials, dtype=jnp.int32),
             ev.episode_step_limit(eval_env, self.cfg),
         )
+
+
+def env_keys(key: jax.Array, n: int) -> jax.Array:
+    """(n,) typed PRNG keys for the envs, split from a raw (2,) uint32 key.
+
+    The TrainState keeps raw uint32 keys (plain arrays that orbax saves as is); envs get typed keys
+    (``jax.random.key``-style), the form the real env is written for."""
+    return jax.random.wrap_key_data(jax.random.split(key, n))
 
 
 def params_finite(nets: losses.Nets) -> jax.Array:
