@@ -54,28 +54,59 @@ def layer_table(spec: Any, obs_shape: tuple[int, ...]) -> list[dict[str, Any]]:
         if kind == "pool":
             f = layer["factor"]
             shape = [math.ceil(shape[0] / f), math.ceil(shape[1] / f), shape[2]]
-            layers.append({"type": "avg_pool", "factor": f, "padding": "edge_bottom_right", "output_shape": shape})
+            layers.append(
+                {"type": "avg_pool", "factor": f, "padding": "edge_bottom_right", "output_shape": shape}
+            )
         elif kind == "conv":
             k, s = layer["kernel"], layer["stride"]
             shape = [(shape[0] - k) // s + 1, (shape[1] - k) // s + 1, layer["features"]]
-            layers.append({
-                "type": "conv2d", "kernel": f"params/trunk/conv{i}_kernel", "bias": f"params/trunk/conv{i}_bias",
-                "layout": "HWIO", "stride": s, "padding": "VALID", "activation": "relu", "output_shape": shape,
-            })
+            layers.append(
+                {
+                    "type": "conv2d",
+                    "kernel": f"params/trunk/conv{i}_kernel",
+                    "bias": f"params/trunk/conv{i}_bias",
+                    "layout": "HWIO",
+                    "stride": s,
+                    "padding": "VALID",
+                    "activation": "relu",
+                    "output_shape": shape,
+                }
+            )
         elif kind == "flatten":
             shape = [math.prod(shape)]
             layers.append({"type": "flatten", "order": "HWC", "output_shape": shape})
         elif kind == "dense":
             shape = [layer["features"]]
-            layers.append({"type": "dense", "kernel": f"params/trunk/dense{i}/kernel",
-                           "bias": f"params/trunk/dense{i}/bias", "activation": "relu", "output_shape": shape})
+            layers.append(
+                {
+                    "type": "dense",
+                    "kernel": f"params/trunk/dense{i}/kernel",
+                    "bias": f"params/trunk/dense{i}/bias",
+                    "activation": "relu",
+                    "output_shape": shape,
+                }
+            )
     if len(shape) != 1:
         shape = [math.prod(shape)]
         layers.append({"type": "flatten", "order": "HWC", "output_shape": shape})
-    layers.append({"type": "dense", "kernel": "params/hidden/kernel", "bias": "params/hidden/bias",
-                   "activation": "relu", "output_shape": [spec.head_hidden]})
-    layers.append({"type": "dense", "kernel": "params/out/kernel", "bias": "params/out/bias",
-                   "activation": "tanh", "output_shape": [2]})
+    layers.append(
+        {
+            "type": "dense",
+            "kernel": "params/hidden/kernel",
+            "bias": "params/hidden/bias",
+            "activation": "relu",
+            "output_shape": [spec.head_hidden],
+        }
+    )
+    layers.append(
+        {
+            "type": "dense",
+            "kernel": "params/out/kernel",
+            "bias": "params/out/bias",
+            "activation": "tanh",
+            "output_shape": [2],
+        }
+    )
     return layers
 
 

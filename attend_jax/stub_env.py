@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import flax.struct
@@ -56,7 +56,8 @@ class StubEnv:
     observation_shape: tuple[int, ...]
     episode_len: int = 10  # steps before truncation
     action_size: int = 2
-    trace_count: list[int] | None = None  # when given, step() appends 1 per trace (retrace guard in tests)
+    # When given, step() appends 1 per trace (retrace guard in tests); not part of the env's identity.
+    trace_count: list[int] | None = field(default=None, compare=False, hash=False)
 
     @property
     def obs_kind(self) -> str:

@@ -11,18 +11,11 @@ real map shape (the update's cost does not depend on the values).  ``compile_s``
 the actor forward plus the update program at the first batch size; steady-state times exclude it and
 end with ``jax.block_until_ready``.
 
-Measured (2 shared CPU cores, jax 0.9.2, N = 50, scan loop, actor batch 1024):
-
-=============  =========  ======================  =================  ======================
-network        actor/s    update samples/s (256)  scan vs host (256)  notes
-=============  =========  ======================  =================  ======================
-conv3x32       2.4k       -                       -                   prototype-like, XLA conv
-conv_strided   28k        3.9k host / 1.1k scan   scan 3.7x slower    XLA conv in lax.scan
-conv_small     84k        20-25k                  scan 1.25x faster   pool 2 + 5x5 patch matmul
-pool_mlp       150k       38-51k                  scan 1.35x faster   pool 5 + MLP
-=============  =========  ======================  =================  ======================
-
-(ranges: the two cores were shared with other jobs; see the report for the final run.)
+Measured on this machine (2 CPU cores shared with other engineers' jobs, load average 3.5-6 during the
+runs, jax 0.9.2, N = 50).  Final default-network run, ``python scripts/bench_learner.py --json
+--compare-loops`` (load ~4): actor 59.6k obs/s; updates 13.2k (32), 19.1k (256), 12.6k (1024) samples/s
+in lax.scan, 9.8k at 256 host-driven; compile 3.7 s.  Architecture comparison: see
+``attend_jax/agents/ddpg/networks.py``.
 """
 
 from __future__ import annotations
@@ -54,16 +47,39 @@ def _time(fn, n: int) -> float:
     return (time.perf_counter() - t) / n
 
 
-def bench(network: str, resolution: int, batches: list[int], actor_batch: int, n_envs: int, buffer_mb: int,
-          updates_per_call: int, loop: str, repeats: int) -> dict:
+def bench(
+    network: str,
+    resolution: int,
+    batches: list[int],
+    actor_batch: int,
+    n_envs: int,
+    buffer_mb: int,
+    updates_per_call: int,
+    loop: str,
+    repeats: int,
+) -> dict:
     shape = (3, resolution, resolution)
     compile_s = 0.0
-    out: dict = {"network": network, "resolution": resolution, "loop": loop, "jax": jax.__version__,
-                 "device": jax.devices()[0].device_kind, "update_samples_per_s": {}}
+    out: dict = {
+        "network": network,
+        "resolution": resolution,
+        "loop": loop,
+        "jax": jax.__version__,
+        "device": jax.devices()[0].device_kind,
+        "update_samples_per_s": {},
+    }
     factory = make_stub_factory(shape)
     # actor inference
-    cfg = load_config(None, [f"train.network={network}", f"train.n_envs={n_envs}", "train.learning_starts=0",
-                             f"train.buffer_bytes={buffer_mb * 2**20}", f"train.batch_size={batches[0]}"])
+    cfg = load_config(
+        None,
+        [
+            f"train.network={network}",
+            f"train.n_envs={n_envs}",
+            "train.learning_starts=0",
+            f"train.buffer_bytes={buffer_mb * 2**20}",
+            f"train.batch_size={batches[0]}",
+        ],
+    )
     env, params = factory(cfg)
     learner = make_learner(cfg, env)
     actor_p = learner.actor.init(jax.random.PRNGKey(0), jnp.zeros((1, *shape)))
@@ -75,16 +91,28 @@ def bench(network: str, resolution: int, batches: list[int], actor_batch: int, n
     out["actor_obs_per_s"] = actor_batch / _time(lambda: fwd(actor_p, obs), repeats)
 
     for i, b in enumerate(batches):
-        cfg = load_config(None, [f"train.network={network}", f"train.n_envs={n_envs}", "train.learning_starts=0",
-                                 f"train.buffer_bytes={buffer_mb * 2**20}", f"train.batch_size={b}",
-                                 f"train.steps_per_chunk={updates_per_call}", "train.updates_per_step=1.0",
-                                 f"train.loop={loop}"])
+        cfg = load_config(
+            None,
+            [
+                f"train.network={network}",
+                f"train.n_envs={n_envs}",
+                "train.learning_starts=0",
+                f"train.buffer_bytes={buffer_mb * 2**20}",
+                f"train.batch_size={b}",
+                f"train.steps_per_chunk={updates_per_call}",
+                "train.updates_per_step=1.0",
+                f"train.loop={loop}",
+            ],
+        )
         env, params = factory(cfg)
         learner = make_learner(cfg, env)
         ts = jax.jit(learner.init)(jax.random.PRNGKey(0), params, losses.hparams_from_config(cfg.train))
         # mark every row valid so no sample is masked (the cost is identical either way)
-        ts = ts.replace(buffer=ts.buffer.replace(valid=jnp.ones_like(ts.buffer.valid),
-                                                 count=jnp.full_like(ts.buffer.count, learner.rows)))
+        ts = ts.replace(
+            buffer=ts.buffer.replace(
+                valid=jnp.ones_like(ts.buffer.valid), count=jnp.full_like(ts.buffer.count, learner.rows)
+            )
+        )
         if loop == "scan":
             step = jax.jit(learner.update_chunk, donate_argnums=0)
             calls = 1
@@ -98,7 +126,7 @@ def bench(network: str, resolution: int, batches: list[int], actor_batch: int, n
             compile_s += time.perf_counter() - t
         holder = [ts]
 
-        def run() -> jax.Array:
+        def run(holder: list = holder, step=step, calls: int = calls) -> jax.Array:
             s = holder[0]
             for _ in range(calls):
                 s, _ = step(s)
@@ -108,7 +136,7 @@ def bench(network: str, resolution: int, batches: list[int], actor_batch: int, n
         dt = _time(run, repeats)
         out["update_samples_per_s"][str(b)] = b * updates_per_call / dt
         out.setdefault("replay_rows_per_env", learner.rows)
-        del ts, holder
+        del ts
     out["compile_s"] = compile_s
     out["replay_bytes_per_transition"] = replay.row_bytes(shape, "ldm", 2)
     return out
@@ -129,12 +157,30 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     a = ap.parse_args()
     batches = [int(x) for x in a.batches.split(",")]
-    res = bench(a.network, a.resolution, batches, a.actor_batch, a.n_envs, a.buffer_mb, a.updates_per_call,
-                a.loop, a.repeats)
+    res = bench(
+        a.network,
+        a.resolution,
+        batches,
+        a.actor_batch,
+        a.n_envs,
+        a.buffer_mb,
+        a.updates_per_call,
+        a.loop,
+        a.repeats,
+    )
     if a.compare_loops:
         other = "host" if a.loop == "scan" else "scan"
-        o = bench(a.network, a.resolution, [256], a.actor_batch, a.n_envs, a.buffer_mb, a.updates_per_call,
-                  other, a.repeats)
+        o = bench(
+            a.network,
+            a.resolution,
+            [256],
+            a.actor_batch,
+            a.n_envs,
+            a.buffer_mb,
+            a.updates_per_call,
+            other,
+            a.repeats,
+        )
         res[f"update_samples_per_s_{other}"] = o["update_samples_per_s"]
     if a.json:
         print(json.dumps(res))

@@ -26,7 +26,9 @@ def main() -> int:
     ap.add_argument("--config", default=None, help="YAML config (default: built-in defaults)")
     ap.add_argument("--seeds", type=int, default=1, help="seeds per grid point (train.seed, +1, ...)")
     ap.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2", help="repeatable")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override, repeatable")
+    ap.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="config override, repeatable"
+    )
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args()

@@ -15,9 +15,16 @@ from attend_jax.stub_env import make_stub_factory
 MAP = (3, 10, 10)  # pool 2 -> 5 x 5 -> one 5 x 5 patch: the smallest map conv_small accepts
 
 TINY = [
-    "train.n_envs=8", "train.batch_size=32", "train.buffer_bytes=2000000", "train.learning_starts=80",
-    "train.steps_per_chunk=5", "train.updates_per_step=1.0", "train.log_every_chunks=2",
-    "train.checkpoint_every_chunks=3", "eval.every_steps=80", "eval.train_trials=8",
+    "train.n_envs=8",
+    "train.batch_size=32",
+    "train.buffer_bytes=2000000",
+    "train.learning_starts=80",
+    "train.steps_per_chunk=5",
+    "train.updates_per_step=1.0",
+    "train.log_every_chunks=2",
+    "train.checkpoint_every_chunks=3",
+    "eval.every_steps=80",
+    "eval.train_trials=8",
 ]
 
 
@@ -28,15 +35,26 @@ def _cfg(*extra: str):
 def test_learns_stub_task_past_threshold_without_retracing(tmp_path):
     # Random actions earn -4/3 per step (-13.3 per 10-step episode), a = 0 earns -2/3 per step (-6.7).
     env_traces: list[int] = []  # a list in the env also keeps the compiled-program cache out of the way
-    cfg = _cfg("train.n_envs=16", "train.total_env_steps=6400", "train.actor_lr=1.0e-3",
-               "train.steps_per_chunk=10", "eval.every_steps=1600", "eval.train_trials=32")
+    cfg = _cfg(
+        "train.n_envs=16",
+        "train.total_env_steps=6400",
+        "train.actor_lr=1.0e-3",
+        "train.steps_per_chunk=10",
+        "eval.every_steps=1600",
+        "eval.train_trials=32",
+    )
     factory = make_stub_factory(MAP, episode_len=10, trace_count=env_traces)
     summary = tr.train(cfg, tmp_path / "run", env_factory=factory, progress=False)
     assert summary["env_steps"] == 6400
     assert summary["eval"]["return"] > -1.5, summary["eval"]
     # 40 chunks (collect-only and collect+update), 4 evaluations, 3 checkpoints: each body traced once.
-    assert tr.TRACE_COUNTS == {"collect_chunk": 1, "collect": 1, "update_chunk": 1, "update_step": 1,
-                               "evaluate": 1}
+    assert tr.TRACE_COUNTS == {
+        "collect_chunk": 1,
+        "collect": 1,
+        "update_chunk": 1,
+        "update_step": 1,
+        "evaluate": 1,
+    }
     assert len(env_traces) == 3  # collect + the evaluation rollout + eval_shape of its info
     lines = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
     assert any("loss/critic_loss" in x for x in lines)
@@ -45,27 +63,31 @@ def test_learns_stub_task_past_threshold_without_retracing(tmp_path):
         assert (tmp_path / "run" / name).exists()
 
 
-def test_host_loop_does_not_retrace(tmp_path):
+# Host-driven loop and TD3 switches on, so the exact-resume test also covers the host loop, twin critics,
+# target smoothing and policy delay.
+EXT = [
+    "train.network=mlp",
+    "train.loop=host",
+    "train.twin_critics=true",
+    "train.policy_delay=2",
+    "train.target_noise=0.2",
+    "eval.train_trials=0",
+]
+
+
+def test_resume_continues_exactly_without_retracing(tmp_path):
     env_traces: list[int] = []
-    cfg = _cfg("train.loop=host", "train.total_env_steps=400", "train.network=mlp")
-    tr.train(cfg, tmp_path / "run", env_factory=make_stub_factory((6,), trace_count=env_traces), progress=False)
-    # 10 chunks of 5 single-step calls + 5 single-update calls, 5 evaluations: each traced once.
-    assert tr.TRACE_COUNTS == {"collect": 1, "update": 1, "update_step": 1, "evaluate": 1}
-    assert len(env_traces) == 3
-
-
-# TD3 switches on, so the exact-resume test covers the twin critics, target smoothing and policy delay.
-EXT = ["train.network=mlp", "train.twin_critics=true", "train.policy_delay=2", "train.target_noise=0.2",
-       "eval.train_trials=0"]
-
-
-def test_resume_continues_exactly(tmp_path):
-    factory = make_stub_factory((6,), episode_len=7, terminal_prob=0.05)
+    factory = make_stub_factory((6,), episode_len=7, terminal_prob=0.05, trace_count=env_traces)
     full = _cfg("train.total_env_steps=240", *EXT)
     tr.train(full, tmp_path / "a", env_factory=factory, progress=False)
+    # 6 chunks of 5 single-step calls, then 5 single-update calls: each body traced once ...
+    assert tr.TRACE_COUNTS == {"collect": 1, "update": 1, "update_step": 1}
+    assert len(env_traces) == 1
     half = _cfg("train.total_env_steps=120", *EXT)
     tr.train(half, tmp_path / "b", env_factory=factory, progress=False)
     tr.train(full, tmp_path / "b", resume=True, env_factory=factory, progress=False)
+    # ... and never again in later runs with the same static config (a resume included).
+    assert tr.TRACE_COUNTS == {} and len(env_traces) == 1
     a = tr.state_to_numpy(tr.load_checkpoint(full, tmp_path / "a", factory))
     b = tr.state_to_numpy(tr.load_checkpoint(full, tmp_path / "b", factory))
     assert int(a.steps) == int(b.steps) == 240 // 8
@@ -84,8 +106,12 @@ def test_expected_errors_are_one_line(tmp_path):
     with pytest.raises(tr.TrainError, match="no checkpoint"):
         tr.train(_cfg("train.network=mlp"), tmp_path / "x", resume=True, env_factory=factory, progress=False)
     with pytest.raises(tr.TrainError, match="buffer_bytes=1000 is too small"):
-        tr.train(_cfg("train.network=mlp", "train.buffer_bytes=1000"), tmp_path / "y", env_factory=factory,
-                 progress=False)
+        tr.train(
+            _cfg("train.network=mlp", "train.buffer_bytes=1000"),
+            tmp_path / "y",
+            env_factory=factory,
+            progress=False,
+        )
     with pytest.raises(tr.TrainError, match="expects a \\(C, N, N\\) map"):
         tr.train(_cfg("train.network=conv_small"), tmp_path / "z", env_factory=factory, progress=False)
 
@@ -94,7 +120,9 @@ def test_nan_guard_stops_and_keeps_last_good_checkpoint(tmp_path):
     # rewards of -1e38 * |a - a*|^2 overflow float32: the critic goes inf/NaN at the first update chunk.
     # Same static config as the resume test (reward_scale is a traced env param), so no recompilation.
     factory = make_stub_factory((6,), episode_len=7, reward_scale=1.0e38, terminal_prob=0.05)
-    cfg = _cfg("train.total_env_steps=400", "train.learning_starts=200", "train.checkpoint_every_chunks=2", *EXT)
+    cfg = _cfg(
+        "train.total_env_steps=400", "train.learning_starts=200", "train.checkpoint_every_chunks=2", *EXT
+    )
     with pytest.raises(tr.TrainError, match="non-finite.*last good checkpoint: step 160"):
         tr.train(cfg, tmp_path / "run", env_factory=factory, progress=False)
     ts = tr.load_checkpoint(cfg, tmp_path / "run", factory)

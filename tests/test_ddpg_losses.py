@@ -26,7 +26,9 @@ from attend_jax.stub_env import StubParams, make_stub_factory
     ],
 )
 def test_td_target_hand_values(reward, terminated, gamma, q_next, expected):
-    y = losses.td_target(jnp.array([reward]), jnp.array([terminated]), jnp.float32(gamma), jnp.array([q_next]))
+    y = losses.td_target(
+        jnp.array([reward]), jnp.array([terminated]), jnp.float32(gamma), jnp.array([q_next])
+    )
     assert float(y[0]) == pytest.approx(expected, rel=1e-6)
 
 
@@ -40,8 +42,17 @@ def test_clip_by_global_norm_matches_numpy():
 
 
 def _cfg(*extra: str):
-    return load_config(None, ["train.n_envs=3", "train.batch_size=4", "train.buffer_bytes=20000",
-                              "train.learning_starts=0", "train.network=mlp", *extra])
+    return load_config(
+        None,
+        [
+            "train.n_envs=3",
+            "train.batch_size=4",
+            "train.buffer_bytes=20000",
+            "train.learning_starts=0",
+            "train.network=mlp",
+            *extra,
+        ],
+    )
 
 
 @functools.lru_cache(maxsize=1)
@@ -120,8 +131,16 @@ def test_replay_against_list_oracle():
         term = done & (rng.random(e) < 0.5)
         final = fresh()
         after = np.where(done[:, None], fresh(), final)
-        buf = add(buf, jnp.asarray(action), jnp.asarray(reward), jnp.asarray(term), jnp.asarray(done),
-                         jnp.asarray(final, jnp.float32), jnp.asarray(after, jnp.float32), obs_kind="lid")
+        buf = add(
+            buf,
+            jnp.asarray(action),
+            jnp.asarray(reward),
+            jnp.asarray(term),
+            jnp.asarray(done),
+            jnp.asarray(final, jnp.float32),
+            jnp.asarray(after, jnp.float32),
+            obs_kind="lid",
+        )
         for i in range(e):
             oracle[i].append((cur[i, 0], tuple(action[i]), reward[i], bool(term[i]), final[i, 0]))
         cur = after
@@ -130,15 +149,19 @@ def test_replay_against_list_oracle():
     for i in range(e):
         stored = {}
         for t in np.nonzero(valid[:, i])[0]:
-            stored[obs[t, i]] = (tuple(np.asarray(buf.action[t, i])), float(buf.reward[t, i]),
-                                 bool(buf.terminated[t, i]), obs[(t + 1) % rows, i])
+            stored[obs[t, i]] = (
+                tuple(np.asarray(buf.action[t, i])),
+                float(buf.reward[t, i]),
+                bool(buf.terminated[t, i]),
+                obs[(t + 1) % rows, i],
+            )
         # every stored transition is a real one ...
         truth = {s: (a, float(r), tm, n) for s, a, r, tm, n in oracle[i]}
         for s, v in stored.items():
             assert truth[s][0] == pytest.approx(v[0])
             assert truth[s][1:] == pytest.approx(v[1:])
         # ... and the newest transitions that fit (at most 2 rows each) are all there.
-        assert all(s in stored for s, *_ in oracle[i][-(rows // 2 - 1):])
+        assert all(s in stored for s, *_ in oracle[i][-(rows // 2 - 1) :])
     # sampling only returns valid rows with weight 1 and their true successors
     batch = replay.sample(buf, jax.random.PRNGKey(0), 64, "lid")
     m = np.asarray(batch.mask) > 0

@@ -11,9 +11,17 @@ from attend_jax.agents.ddpg.train import TrainError
 from attend_jax.config import load_config
 from attend_jax.stub_env import make_stub_factory
 
-TINY = ["train.n_envs=8", "train.batch_size=32", "train.buffer_bytes=4000000", "train.learning_starts=80",
-        "train.steps_per_chunk=10", "train.updates_per_step=1.0", "train.network=mlp", "eval.train_trials=16",
-        "train.total_env_steps=1600"]
+TINY = [
+    "train.n_envs=8",
+    "train.batch_size=32",
+    "train.buffer_bytes=4000000",
+    "train.learning_starts=80",
+    "train.steps_per_chunk=10",
+    "train.updates_per_step=1.0",
+    "train.network=mlp",
+    "eval.train_trials=16",
+    "train.total_env_steps=1600",
+]
 
 
 @pytest.mark.slow  # ~25-50 s on 2 shared cores, almost all of it compiling the vmapped programs
@@ -31,11 +39,14 @@ def test_sweep_table_and_learning_rate_effect(tmp_path):
     assert (tmp_path / "results.csv").read_text().count("\n") == 5
 
 
-@pytest.mark.parametrize("item, msg", [
-    ("train.batch_size=32,64", "not a traced hyperparameter"),
-    ("obs.resolution=25,50", "only float fields are traced"),
-    ("train.nope=1.0", "unknown config key"),
-])
+@pytest.mark.parametrize(
+    "item, msg",
+    [
+        ("train.batch_size=32,64", "not a traced hyperparameter"),
+        ("obs.resolution=25,50", "only float fields are traced"),
+        ("train.nope=1.0", "unknown config key"),
+    ],
+)
 def test_static_grid_keys_are_refused(item, msg):
     with pytest.raises(TrainError, match=msg):
         build_runs(load_config(None, TINY), 1, parse_grid([item]))

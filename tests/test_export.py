@@ -34,7 +34,8 @@ def test_numpy_policy_matches_jax_actor(tmp_path, network, obs_shape):
     params = actor.init(jax.random.PRNGKey(3), obs[:1])
     # Scale the last layer up so the tanh is not in its linear range and the test sees the whole net.
     params = jax.tree_util.tree_map_with_path(
-        lambda p, x: x * 300.0 if "out" in jax.tree_util.keystr(p) else x, params)
+        lambda p, x: x * 300.0 if "out" in jax.tree_util.keystr(p) else x, params
+    )
     expected = np.asarray(actor.apply(params, obs))
     assert np.abs(expected).max() > 0.05
     kind = "lid" if len(obs_shape) == 1 else "ldm"

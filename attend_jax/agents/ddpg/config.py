@@ -37,5 +37,7 @@ class TrainConfig:
     checkpoint_every_chunks: int = 50  # chunks between orbax checkpoints
     log_every_chunks: int = 5  # chunks between JSONL/TensorBoard log lines
     network: str = "conv_small"  # static: architecture name (agents/ddpg/networks.py; "mlp" for lid)
-    loop: Literal["scan", "host"] = "scan"  # static: chunk as jitted lax.scan programs, or host-driven jitted single steps
+    loop: Literal["scan", "host"] = (
+        "scan"  # static: chunk as jitted lax.scan programs, or host-driven jitted single steps
+    )
     keep_checkpoints: int = 2  # orbax checkpoints kept (the newest finite ones)

@@ -105,7 +105,9 @@ def make_update(
         wsum = jnp.maximum(jnp.sum(w), 1.0)
         next_a = actor_apply(nets.actor_target, batch.next_obs)
         eps = jnp.clip(
-            hp.target_noise * jax.random.normal(key, next_a.shape), -hp.target_noise_clip, hp.target_noise_clip
+            hp.target_noise * jax.random.normal(key, next_a.shape),
+            -hp.target_noise_clip,
+            hp.target_noise_clip,
         )
         next_a = jnp.clip(next_a + eps, -1.0, 1.0)
         q_next = jnp.min(q_all(nets.critic_target, batch.next_obs, next_a), axis=0)

@@ -24,10 +24,17 @@ Layer kinds (all pure functions of the params, mirrored in numpy by :mod:`attend
 * ``flatten``: NHWC -> ``(B, H*W*C)`` in row-major (H, W, C) order.
 * ``dense``  : ``{"kind": "dense", "features": F}`` + ReLU.
 
-Which architecture is the default was decided by ``scripts/bench_learner.py`` (see the module docstring
-of that script and ``DEFAULT_NETWORK`` below): XLA:CPU convolutions over the full 50 x 50 map are the
-learner's bottleneck, while a 2 x 2 average pool of the smooth LDM followed by a non-overlapping 5 x 5
-patch convolution (a pure matmul) keeps the 5 cm map's information at a cost a 2-core CPU can afford.
+Which architecture is the default was decided by ``scripts/bench_learner.py`` at N = 50 on this 2-core
+CPU (jax 0.9.2; the cores were shared with other jobs, so absolute numbers moved by 2-3x between runs,
+the ordering did not).  Actor forward, batch 1024, obs/s: conv3x32 (prototype-like, XLA convs) 2.4k,
+conv_im2col 10.7k, conv_strided 28k, conv_small32 84k, pool_mlp 150k.  DDPG update at batch 256,
+samples/s, one interleaved A/B run: conv_small32 7.0k, conv_small 12.2k, pool_mlp 15.4k (conv_small32
+reached 25k in a quieter run, so conv_small is ~40k unloaded); conv_strided 3.9k host-driven and 1.1k
+inside ``lax.scan``.  XLA:CPU convolutions over the full map are the bottleneck (and slow down a further
+~4x inside lax.scan); a 2 x 2 average pool of the smooth LDM (5 cm -> 10 cm cells, half a robot-radius
+is 15 cm) followed by a non-overlapping 5 x 5 patch convolution, which is an exact reshape + matmul,
+keeps the map's layout at a cost the CPU affords.  ``conv_small`` (16 features per 50 cm patch) is the
+default; pool_mlp is faster still but throws away the sub-25 cm geometry before any learned layer.
 """
 
 from __future__ import annotations

@@ -62,7 +62,9 @@ def row_bytes(obs_shape: tuple[int, ...], obs_kind: str, action_size: int) -> in
     return math.prod(obs_shape) * storage_dtype(obs_kind).itemsize + 4 * action_size + 4 + 1 + 1
 
 
-def rows_per_env(buffer_bytes: int, n_envs: int, obs_shape: tuple[int, ...], obs_kind: str, action_size: int) -> int:
+def rows_per_env(
+    buffer_bytes: int, n_envs: int, obs_shape: tuple[int, ...], obs_kind: str, action_size: int
+) -> int:
     """Ring length ``T`` that fits ``buffer_bytes`` for ``n_envs`` slots (may be < 3: caller checks)."""
     return buffer_bytes // (n_envs * row_bytes(obs_shape, obs_kind, action_size))
 

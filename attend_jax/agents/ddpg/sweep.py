@@ -54,8 +54,10 @@ def _check_traced(cfg: Any, key: str) -> None:
     tp = typing.get_type_hints(type(sec))[field]
     if section == "train":
         if field not in losses.HPARAM_FIELDS:
-            raise TrainError(f"--grid {key}: not a traced hyperparameter (traced: {', '.join(losses.HPARAM_FIELDS)});"
-                             " run it as separate sweeps")
+            raise TrainError(
+                f"--grid {key}: not a traced hyperparameter (traced: {', '.join(losses.HPARAM_FIELDS)});"
+                " run it as separate sweeps"
+            )
     elif tp is not float:
         raise TrainError(f"--grid {key}: only float fields are traced; {key} sets shapes or structure")
 
@@ -75,7 +77,9 @@ def build_runs(cfg: Any, seeds: int, grid: dict[str, list[Any]]) -> list[tuple[A
                     val = float(v)
                 except (TypeError, ValueError):
                     raise TrainError(f"--grid {k}: {v!r} is not a number") from None
-                c = dataclasses.replace(c, **{section: dataclasses.replace(getattr(c, section), **{field: val})})
+                c = dataclasses.replace(
+                    c, **{section: dataclasses.replace(getattr(c, section), **{field: val})}
+                )
             c = dataclasses.replace(c, train=dataclasses.replace(c.train, seed=cfg.train.seed + s))
             runs.append((c, {"seed": cfg.train.seed + s, **dict(zip(keys, combo, strict=True))}))
     return runs
@@ -86,7 +90,9 @@ def _stack(trees: list[Any], what: str) -> Any:
     shapes0 = [np.shape(x) for x in jax.tree.leaves(trees[0])]
     for t in trees[1:]:
         if jax.tree.structure(t) != s0 or [np.shape(x) for x in jax.tree.leaves(t)] != shapes0:
-            raise TrainError(f"sweep: the runs' {what} differ in structure or shapes; sweep those keys separately")
+            raise TrainError(
+                f"sweep: the runs' {what} differ in structure or shapes; sweep those keys separately"
+            )
     return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *trees)
 
 

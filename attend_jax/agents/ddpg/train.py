@@ -6,11 +6,12 @@ followed by ``n_updates = round(steps_per_chunk * updates_per_step)`` gradient u
 
 ``train.loop`` picks how a chunk runs: ``"scan"`` is one jitted program (``lax.scan`` over env steps, then
 over updates); ``"host"`` calls a jitted env step and a jitted update from Python.  Both donate the whole
-:class:`TrainState` (the replay buffer included), otherwise every call copies the buffer.  Measured on this
-2-core CPU with the default ``conv_small`` net at N = 50 and batch 256 (``scripts/bench_learner.py``):
-the scan body was faster (about 25k against 20k samples/s); the flax/XLA convolution nets were the ones
-that got ~4x slower inside ``lax.scan`` (conv_strided: 1.1k scan against 3.9k host).  So ``"scan"`` is the
-default and ``"host"`` remains for the XLA-conv architectures.
+:class:`TrainState` (the replay buffer included), otherwise every call copies the buffer; inside the
+update scan the buffer is a loop constant, not carry.  Measured on this 2-core CPU at N = 50, batch 256
+(``scripts/bench_learner.py --compare-loops``): with the default ``conv_small`` (pool + patch matmul) the
+scan ran 1.25-2x faster than host-driven steps (19.1k against 9.8k samples/s in the final run), while the
+XLA-convolution nets got ~4x slower inside ``lax.scan`` (conv_strided: 1.1k scan against 3.9k host).  So
+``"scan"`` is the default and ``"host"`` remains for XLA-conv architectures.
 
 Output directory: ``config.yaml``, ``log.jsonl``, ``tb/`` (TensorBoard), ``checkpoints/`` (orbax, the whole
 TrainState: networks, targets, optimiser states, OU noise, env states, replay, RNG, counters),
@@ -150,7 +151,9 @@ class Learner:
     # ---------------------------------------------------------------- one gradient update
     def update(self, ts: TrainState) -> tuple[TrainState, dict[str, jax.Array]]:
         _traced("update")
-        (nets, rng, updates), metrics = self._update_carry((ts.nets, ts.rng, ts.updates), ts.hparams, ts.buffer)
+        (nets, rng, updates), metrics = self._update_carry(
+            (ts.nets, ts.rng, ts.updates), ts.hparams, ts.buffer
+        )
         return ts.replace(nets=nets, rng=rng, updates=updates), metrics
 
     def _update_carry(self, carry: tuple, hp: losses.HParams, buffer: replay.Replay) -> tuple[tuple, dict]:
@@ -170,7 +173,9 @@ class Learner:
     def collect_chunk(self, ts: TrainState) -> tuple[TrainState, dict[str, jax.Array]]:
         """``steps_per_chunk`` env steps in one lax.scan; stats summed over the chunk."""
         _traced("collect_chunk")
-        ts, stats = jax.lax.scan(lambda s, _: self.collect(s), ts, None, length=self.cfg.train.steps_per_chunk)
+        ts, stats = jax.lax.scan(
+            lambda s, _: self.collect(s), ts, None, length=self.cfg.train.steps_per_chunk
+        )
         return ts, {k: jnp.sum(v) for k, v in stats.items()}
 
     def update_chunk(self, ts: TrainState) -> tuple[TrainState, dict[str, jax.Array]]:
@@ -181,7 +186,9 @@ class Learner:
         _traced("update_chunk")
         carry, m = jax.lax.scan(
             lambda c, _: self._update_carry(c, ts.hparams, ts.buffer),
-            (ts.nets, ts.rng, ts.updates), None, length=self.n_updates,
+            (ts.nets, ts.rng, ts.updates),
+            None,
+            length=self.n_updates,
         )
         nets, rng, updates = carry
         out = {k: jnp.mean(v) for k, v in m.items()}
@@ -304,14 +311,21 @@ _PROGRAMS: dict[Any, tuple] = {}
 ``train`` call in the same process (a resume, a test) reuses the compiled programs."""
 
 _MAX_PROGRAMS = 4
-_BOOKKEEPING = ("total_env_steps", "learning_starts", "checkpoint_every_chunks", "log_every_chunks",
-                "keep_checkpoints")  # host-side only: they do not change the compiled programs
+_BOOKKEEPING = (
+    "total_env_steps",
+    "learning_starts",
+    "checkpoint_every_chunks",
+    "log_every_chunks",
+    "keep_checkpoints",
+)  # host-side only: they do not change the compiled programs
 
 
 def _programs(cfg: Any, learner: Learner, eval_env: Any) -> tuple:
     def build() -> tuple:
         init = jax.jit(learner.init)
-        eval_fn = jax.jit(lambda actor_p, eval_p: learner.evaluate(eval_env, eval_p, actor_p, cfg.eval.train_trials))
+        eval_fn = jax.jit(
+            lambda actor_p, eval_p: learner.evaluate(eval_env, eval_p, actor_p, cfg.eval.train_trials)
+        )
         return init, make_chunk_runner(learner), eval_fn
 
     import dataclasses
@@ -389,7 +403,9 @@ def train(
     if resume and not has_ckpt:
         raise TrainError(f"--resume: no checkpoint in {ckpt_dir}")
     if not resume and has_ckpt:
-        raise TrainError(f"{out} already holds checkpoints: pass --resume to continue or choose a new directory")
+        raise TrainError(
+            f"{out} already holds checkpoints: pass --resume to continue or choose a new directory"
+        )
     out.mkdir(parents=True, exist_ok=True)
     if resume and (out / "config.yaml").is_file():
         saved = yaml.safe_load((out / "config.yaml").read_text())
@@ -418,8 +434,13 @@ def train(
 
     writer = SummaryWriter(str(out / "tb"))
     log_f = (out / "log.jsonl").open("a")
-    bar = tqdm(total=tc.total_env_steps, initial=min(env_steps, tc.total_env_steps), disable=not progress,
-               unit="step", dynamic_ncols=True)
+    bar = tqdm(
+        total=tc.total_env_steps,
+        initial=min(env_steps, tc.total_env_steps),
+        disable=not progress,
+        unit="step",
+        dynamic_ncols=True,
+    )
     window: dict[str, float] = {}
     last_eval: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -443,8 +464,14 @@ def train(
             ts, m = run_chunk(ts, do_update)
             m = jax.device_get(m)
             if not bool(m["finite"]):
-                where = f"last good checkpoint: step {last_good} in {ckpt_dir}" if last_good is not None else "no checkpoint was saved"
-                raise TrainError(f"non-finite network parameters after env step {env_steps + chunk_steps}; stopped ({where})")
+                where = (
+                    f"last good checkpoint: step {last_good} in {ckpt_dir}"
+                    if last_good is not None
+                    else "no checkpoint was saved"
+                )
+                raise TrainError(
+                    f"non-finite network parameters after env step {env_steps + chunk_steps}; stopped ({where})"
+                )
             prev = env_steps
             env_steps += chunk_steps
             chunk_idx += 1
@@ -454,15 +481,26 @@ def train(
             window["chunks"] = window.get("chunks", 0.0) + 1
             window["update_chunks"] = window.get("update_chunks", 0.0) + float(do_update)
             bar.update(chunk_steps)
-            if cfg.eval.train_trials > 0 and cfg.eval.every_steps > 0 and env_steps // cfg.eval.every_steps > prev // cfg.eval.every_steps:
+            if (
+                cfg.eval.train_trials > 0
+                and cfg.eval.every_steps > 0
+                and env_steps // cfg.eval.every_steps > prev // cfg.eval.every_steps
+            ):
                 last_eval = ev.summarise(jax.device_get(eval_fn(ts.nets.actor, eval_params)))
                 log({"env_steps": env_steps, **{f"eval/{k}": v for k, v in last_eval.items()}})
             if chunk_idx % tc.log_every_chunks == 0 or env_steps >= tc.total_env_steps:
                 now = time.perf_counter()
-                rec = _window_record(window, env_steps, int(ts.updates), (window["chunks"] * chunk_steps) / (now - t_win))
+                rec = _window_record(
+                    window, env_steps, int(ts.updates), (window["chunks"] * chunk_steps) / (now - t_win)
+                )
                 log(rec)
-                bar.set_postfix({"sps": f"{rec['env_steps_per_s']:.0f}", "ret": f"{rec.get('train/return', float('nan')):.2f}",
-                                 "succ": f"{rec.get('train/success_rate', float('nan')):.2f}"})
+                bar.set_postfix(
+                    {
+                        "sps": f"{rec['env_steps_per_s']:.0f}",
+                        "ret": f"{rec.get('train/return', float('nan')):.2f}",
+                        "succ": f"{rec.get('train/success_rate', float('nan')):.2f}",
+                    }
+                )
                 window, t_win = {}, now
             if chunk_idx % tc.checkpoint_every_chunks == 0 or env_steps >= tc.total_env_steps:
                 save(env_steps)
@@ -477,7 +515,9 @@ def train(
     if not last_eval and cfg.eval.train_trials > 0:
         last_eval = ev.summarise(jax.device_get(eval_fn(ts.nets.actor, eval_params)))
     wall = time.perf_counter() - t0
-    export_policy(out, learner.spec, jax.device_get(ts.nets.actor), cfg, tuple(env.observation_shape), env.obs_kind)
+    export_policy(
+        out, learner.spec, jax.device_get(ts.nets.actor), cfg, tuple(env.observation_shape), env.obs_kind
+    )
     return {
         "env_steps": env_steps,
         "updates": int(ts.updates),
@@ -490,8 +530,9 @@ def train(
     }
 
 
-def load_checkpoint(cfg: Any, out_dir: str | Path, env_factory: Callable | None = None,
-                    step: int | None = None) -> TrainState:
+def load_checkpoint(
+    cfg: Any, out_dir: str | Path, env_factory: Callable | None = None, step: int | None = None
+) -> TrainState:
     """Restore the TrainState saved at ``step`` (default: the newest) in ``out_dir/checkpoints``."""
     import orbax.checkpoint as ocp
 
@@ -500,8 +541,12 @@ def load_checkpoint(cfg: Any, out_dir: str | Path, env_factory: Callable | None 
         raise TrainError(f"no checkpoint in {ckpt_dir}")
     env, env_params = (env_factory or _default_factory())(cfg)
     learner = make_learner(cfg, env)
-    abstract = jax.eval_shape(lambda k, p, h: learner.init(k, p, h), jax.random.PRNGKey(cfg.train.seed),
-                              env_params, losses.hparams_from_config(cfg.train))
+    abstract = jax.eval_shape(
+        lambda k, p, h: learner.init(k, p, h),
+        jax.random.PRNGKey(cfg.train.seed),
+        env_params,
+        losses.hparams_from_config(cfg.train),
+    )
     mgr = _checkpoint_manager(ckpt_dir, cfg.train.keep_checkpoints)
     step = mgr.latest_step() if step is None else step
     if step is None:
