@@ -27,9 +27,11 @@ transitions from it), ``reward_terms``, ``success``, ``collision``, ``lost``, ``
 ``user_state`` (true state of the target), ``episode_length`` [steps] and ``episode_time_s`` of the
 episode the step belongs to.
 
-**Auto-reset** happens in exactly one place, :meth:`AttendEnv.step`: when the episode ends the state is
-replaced by :meth:`AttendEnv.reset` with a fresh key split from the step key, so every episode is a new
-draw (unlike brax's ``AutoResetWrapper``, which replays the first state).
+**Auto-reset**: when an episode ends the state is replaced by :meth:`AttendEnv.reset` with a fresh key split
+from the step key, so every episode is a new draw (unlike brax's ``AutoResetWrapper``, which replays the
+first state).  :meth:`AttendEnv.step` (one env, vmappable) does it with a select; :meth:`AttendEnv.step_batch`
+(a batch) gives the same result computing resets only for the envs that are done.  Both use the reset key
+split off in ``_step_core``, the one place that key is made.
 
 **State** :class:`attend_jax.types.EnvState`; static shapes in :class:`attend_jax.params.EnvStatic`, the
 traced floats in :class:`EnvParams` (vmap over params for sweeps or domain randomisation; the world itself
@@ -123,21 +125,15 @@ class AttendEnv:
         state, sensing = reset_physics(key, params.physics, self.static)
         return self.observe(state, sensing, params), state
 
-    def step(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
-             ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
+    def _step_core(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams) -> tuple:
+        """One step without the reset: (obs, new state, reward, terminated, truncated, info, reset key)."""
         k_step, k_reset = jax.random.split(key)
         cmd = action_to_command(action, params.physics.robot)
         new, sensing, ev = physics_step(k_step, state, cmd, params.physics, self.static)
         obs = self.observe(new, sensing, params)
         terms = self.reward_terms(new, ev.collision, ev.lost, params)
-        reward = terms["total"]
         terminated = ev.collision | ev.lost | new.target.goal
         truncated = ev.time_limit
-        done = terminated | truncated
-        # the one auto-reset: a fresh episode from a fresh key
-        reset_obs, reset_state = self.reset(k_reset, params)
-        out_state = jax.tree.map(lambda r, n: jnp.where(done, r, n), reset_state, new)
-        out_obs = jnp.where(done, reset_obs, obs)
         info = {
             "final_observation": obs,
             "reward_terms": {k: v for k, v in terms.items() if k != "total"},
@@ -149,7 +145,46 @@ class AttendEnv:
             "episode_length": new.steps,
             "episode_time_s": new.t,
         }
-        return out_obs, out_state, reward.astype(jnp.float32), terminated, truncated, info
+        return obs, new, terms["total"].astype(jnp.float32), terminated, truncated, info, k_reset
+
+    def step(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
+             ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
+        """One env step with auto-reset (vmap it for a batch, or use :meth:`step_batch`)."""
+        obs, new, reward, terminated, truncated, info, k_reset = self._step_core(key, state, action, params)
+        done = terminated | truncated
+        # the auto-reset: a fresh episode from a fresh key (computed always: under vmap a cond is a select)
+        reset_obs, reset_state = self.reset(k_reset, params)
+        out_state = jax.tree.map(lambda r, n: jnp.where(done, r, n), reset_state, new)
+        out_obs = jnp.where(done, reset_obs, obs)
+        return out_obs, out_state, reward, terminated, truncated, info
+
+    def step_batch(self, keys: jax.Array, states: EnvState, actions: jax.Array, params: EnvParams,
+                   reset_chunk: int = 0) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict]:
+        """``jax.vmap(step)`` for a batch with shared (unbatched) params, the same results bit for bit, but
+        the auto-reset only computes resets for the envs that are done, ``reset_chunk`` at a time in a
+        ``lax.while_loop`` (0 = B // 16).  Under plain vmap every env pays a reset (the reset's raycast
+        and observation) on every step; here the cost follows the number of episodes that end."""
+        b = keys.shape[0]
+        k = reset_chunk or max(1, b // 16)
+        core = jax.vmap(self._step_core, in_axes=(0, 0, 0, None))
+        obs, new, reward, terminated, truncated, info, k_reset = core(keys, states, actions, params)
+        done = terminated | truncated
+        order = jnp.nonzero(done, size=b, fill_value=b)[0]
+        n_chunks = (jnp.sum(done) + k - 1) // k
+        pad = jnp.concatenate([order, jnp.full((k,), b, order.dtype)])
+        reset_v = jax.vmap(self.reset, in_axes=(0, None))
+
+        def body(carry: tuple) -> tuple:
+            i, st, ob = carry
+            idx = jax.lax.dynamic_slice(pad, (i * k,), (k,))
+            safe = jnp.minimum(idx, b - 1)
+            r_obs, r_st = reset_v(k_reset[safe], params)
+            st = jax.tree.map(lambda s, r: s.at[idx].set(r, mode="drop"), st, r_st)
+            ob = ob.at[idx].set(r_obs, mode="drop")
+            return i + 1, st, ob
+
+        _, out_state, out_obs = jax.lax.while_loop(lambda c: c[0] < n_chunks, body, (jnp.int32(0), new, obs))
+        return out_obs, out_state, reward, terminated, truncated, info
 
 
 def make_params(cfg: Config, world: World) -> EnvParams:

@@ -85,8 +85,7 @@ def main() -> None:
     act = np.asarray(st0.people.active[0])
     pos, vel = np.asarray(st0.people.pos[0], np.float64), np.zeros((act.size, 2))
     pose = np.asarray(st0.robot.pose[0], np.float64)
-    sf = phys.social
-    sfp = {k: float(getattr(sf, k)) for k in sf.__dataclass_fields__}
+    sf = jax.device_get(phys.social)
     goal = np.tile([1.0, 0.0], (act.size, 1))
     speed = np.full(act.size, 1.2)
     n_ref = 20
@@ -94,7 +93,7 @@ def main() -> None:
     for _ in range(n_ref):
         pose = unicycle_np(pose, 0.5, 0.2, cfg.env.dt)
         acc = social_force_np(pos, vel, goal, speed, act, walls, np.ones(len(walls), bool), discs,
-                              np.ones(len(discs), bool), pose[:2], np.zeros(2), True, **sfp)
+                              np.ones(len(discs), bool), pose[:2], np.zeros(2), True, sf)
         pos, vel = integrate_people_np(pos, vel, acc, 1.3 * speed, cfg.env.dt, ~act)
         pdiscs = np.concatenate([pos[act], np.full((act.sum(), 1), cfg.people.radius)], axis=1)
         raycast_np(pose, walls, np.concatenate([discs, pdiscs]), cfg.lidar.n_beams, cfg.lidar.max_range)

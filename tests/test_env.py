@@ -228,3 +228,34 @@ def test_config_cross_checks() -> None:
     cfg = load_config("configs/base.yaml", ["env.crowd_max=20"])
     with pytest.raises(ConfigError, match="env.crowd_min/crowd_max"):
         make_env(cfg)
+
+
+def test_step_batch_equals_vmapped_step() -> None:
+    """The compacted auto-reset gives vmap(step)'s results (to float32 rounding: XLA fuses the chunked
+    resets differently), with several envs ending at different steps."""
+    env, params, _ = _env("walk", "lid", ("env.time_limit_s=0.3",))
+    b = 12
+    keys = jax.random.split(jax.random.key(0), b)
+    _, st = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+    # stagger the episodes so that different envs end at different steps
+    st = st.replace(t=jnp.linspace(0.0, 0.2, b).astype(jnp.float32))
+    vstep = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))
+    bstep = jax.jit(lambda k, s, a, p: env.step_batch(k, s, a, p, reset_chunk=2))  # noqa: E731
+    sa, sb = st, st
+    ended = 0
+    for i in range(4):
+        ks = jax.random.split(jax.random.key(100 + i), b)
+        acts = jnp.tile(jnp.array([0.3, 0.1]), (b, 1))
+        oa, sa, ra, ta, ua, _ = vstep(ks, sa, acts, params)
+        ob, sb, rb, tb, ub, _ = bstep(ks, sb, acts, params)
+        ended += int(jnp.sum(ta | ua))
+        np.testing.assert_allclose(np.asarray(oa), np.asarray(ob), atol=1e-5)
+        np.testing.assert_allclose(np.asarray(ra), np.asarray(rb), atol=1e-5)
+        for x, y in zip(jax.tree.leaves(sa), jax.tree.leaves(sb), strict=True):
+            if jnp.issubdtype(x.dtype, jax.dtypes.prng_key):
+                x, y = jax.random.key_data(x), jax.random.key_data(y)
+            if jnp.issubdtype(x.dtype, jnp.floating):
+                np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1e-4)
+            else:
+                assert np.array_equal(np.asarray(x), np.asarray(y))
+    assert ended >= 5

@@ -122,9 +122,10 @@ class Learner:
         # Ornstein-Uhlenbeck with dt = 1 step, independent per env and per action dimension.
         noise = ts.noise - hp.ou_theta * ts.noise + hp.ou_sigma * jax.random.normal(k_noise, (e, a_dim))
         action = jnp.clip(self.actor.apply(ts.nets.actor, ts.obs) + noise, -1.0, 1.0)
-        obs, env_state, reward, term, trunc, info = jax.vmap(self.env.step, in_axes=(0, 0, 0, None))(
-            env_keys(k_env, e), ts.env_state, action, ts.env_params
-        )
+        # the real env's step_batch resets only the envs that are done (vmap(step) resets every env)
+        batch_step = getattr(self.env, "step_batch", None) or jax.vmap(self.env.step, in_axes=(0, 0, 0, None))
+        obs, env_state, reward, term, trunc, info = batch_step(env_keys(k_env, e), ts.env_state, action,
+                                                               ts.env_params)
         done = term | trunc
         next_obs = jnp.where(
             done.reshape((e,) + (1,) * (obs.ndim - 1)), info["final_observation"], obs
