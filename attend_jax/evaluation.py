@@ -1,0 +1,422 @@
+"""The seeded, versioned evaluation protocol (paper Sec. V; SPEC "Evaluation protocol") and its metrics.
+
+**Cases.** Case ``i`` resets with ``jax.random.key(i)`` and its step ``t`` (0-based) uses
+``fold_in(key(i), t + 1)``: the convention of :func:`attend_jax.agents.ddpg.evaluate.rollout_cases`, so a
+case is the same episode here, in the learner's in-training evaluation and whatever batch it runs in.  A
+case list is named by :func:`case_list_version`: ``cases-v1`` (these key rules and the metric definitions
+below) plus a hash of the world file's bytes, the scenario, the number of trials and every config field
+that shapes an episode (``env`` without the world paths, ``robot``, ``lidar``, ``people``, ``scenario``,
+``perception``).  The observation, reward weights and training settings are not part of it: they change
+what a policy sees or how it is scored, not the episodes.  The target follows the route the scenario draws
+(:func:`attend_jax.scenarios.build_plan`); the world's ``designated_route`` is not used by the env.
+
+**Episodes.** All cases run at once (vmapped, one ``lax.scan`` per chunk of steps inside a
+``lax.while_loop`` that stops when every case has ended or after ``max_steps``).  Each case runs ONE
+episode, until its first ``terminated | truncated``; the steps after that are computed (vmap) but masked
+out of every sum.  There is no auto-reset: the rollout calls the env's step without its reset.
+
+**Metrics** (per case, over the steps up to and including the one that ended it; a step's state is the
+state after it):
+
+- outcome flags ``success`` (goal), ``collision``, ``lost``, ``time_limit``; collision and lost may both be
+  set by one step and both are counted (as in the paper); goal and time limit exclude the other outcomes,
+  so ``goal + time_limit + |collision or lost| + unfinished = trials``;
+- ``duration_s``: steps x dt [s];
+- ``return`` and ``reward_terms``: the summed reward, total and per term;
+- ``min_dist_m``: smallest robot-centre to person-centre distance to any active other person (slots 1..P-1)
+  [m]; ``min_clearance_m`` the same between the robot's and the person's discs (distance minus both radii;
+  negative = overlap, i.e. a collision);
+- ``intrusions``: entries into personal space: a person whose clearance drops below
+  ``personal_space_m`` = 0.45 m (Hall's intimate distance) on a step where it was not below it on the
+  previous step (the reset state counts as the step before the first); ``intrusion_steps``: steps with at
+  least one person inside;
+- ``zone_steps``: steps with the robot inside the preferred zone of the target's TRUE user state at that
+  step (:func:`in_preferred_zone`);
+- ``jerk_abs``: sum of |jerk| of the commanded (v, omega): acceleration ``a_t = (cmd_t - cmd_{t-1}) / dt``,
+  jerk ``(a_t - a_{t-1}) / dt`` [m/s^3, rad/s^3]; the reset state has zero command and acceleration.
+
+All geometry uses ground truth (``state.people``, ``state.robot``), not the detector's tracks.
+:func:`summarise_protocol` turns the per-case arrays into the report (pooled rates: totals divided by
+total steps or total minutes).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from attend_jax.agents.ddpg.evaluate import OUTCOMES, episode_step_limit, summarise
+from attend_jax.config import Config, ConfigError, load_config
+from attend_jax.env import AttendEnv, EnvParams, make_env, resolve_path
+from attend_jax.robot import wrap_angle
+from attend_jax.rewards import body_frame_position
+from attend_jax.types import EnvState
+from attend_jax.user_state import UserState
+
+CASE_LIST_FORMAT = "cases-v1"
+REWARD_TERMS = ("relative_position", "trans_acc", "rot_acc", "heading", "episode_end")
+#: config sections whose fields shape an episode (hashed into the case-list version)
+EPISODE_SECTIONS = ("env", "robot", "lidar", "people", "scenario", "perception")
+
+#: a batched policy: (observations (K, *obs_shape), states EnvState with leading K) -> actions (K, 2) in [-1, 1]
+BatchPolicy = Callable[[jax.Array, EnvState], jax.Array]
+
+
+@struct.dataclass
+class MetricParams:
+    """Constants of the social metrics (traced floats; defaults from the issue / SPEC)."""
+
+    personal_space_m: float = 0.45  # m, clearance below which a person's personal space is intruded
+    walk_lobe_x_m: float = -0.2  # m, companion-lobe centres (x, +-y) in the target's frame (walk/stand)
+    walk_lobe_y_m: float = 0.7  # m
+    walk_zone_radius_m: float = 0.5  # m, walk/stand zone: within this of either lobe centre
+    sit_d_m: float = 1.3  # m, sitting: preferred distance (eq. 6)
+    talk_d_m: float = 1.0  # m, talking: preferred distance (eq. 7)
+    dist_tol_m: float = 0.3  # m, sit/talk zone: |d - d_pref| <= this
+    sit_theta_rad: float = math.pi / 4  # rad, sitting lobes at +-45 deg from the target's front
+    talk_theta_rad: float = math.pi / 2  # rad, talking lobes at +-90 deg
+    angle_tol_rad: float = math.radians(30.0)  # rad, sit/talk zone: within this of a lobe angle
+
+
+def in_preferred_zone(user_state: jax.Array, robot_xy: jax.Array, target_pos: jax.Array,
+                      target_yaw: jax.Array, mp: MetricParams) -> jax.Array:
+    """() bool: the robot is in the preferred zone of ``user_state`` (UserState int, 0..3).
+
+    With (x, y) the robot position in the target's body frame [m] (x forward, y left), d = |(x, y)| and
+    th = atan2(y, x): walking / standing - ``min_side |(x, y) - (lobe_x, +-lobe_y)| <= walk_zone_radius``;
+    sitting - ``|d - sit_d| <= dist_tol`` and ``min_side |wrap(th -+ sit_theta)| <= angle_tol``; talking -
+    the same with ``talk_d`` and ``talk_theta``.  Boundaries count as inside.
+    """
+    pose = jnp.concatenate([robot_xy, jnp.zeros((1,), robot_xy.dtype)])
+    xy = body_frame_position(pose, target_pos, target_yaw)
+    to_left = jnp.hypot(xy[0] - mp.walk_lobe_x_m, xy[1] - mp.walk_lobe_y_m)
+    to_right = jnp.hypot(xy[0] - mp.walk_lobe_x_m, xy[1] + mp.walk_lobe_y_m)
+    walk = jnp.minimum(to_left, to_right) <= mp.walk_zone_radius_m
+    d = jnp.linalg.norm(xy)
+    th = jnp.arctan2(xy[1], xy[0])
+
+    def lobes(d_pref: float, theta: float) -> jax.Array:
+        off = jnp.minimum(jnp.abs(wrap_angle(th - theta)), jnp.abs(wrap_angle(th + theta)))
+        return (jnp.abs(d - d_pref) <= mp.dist_tol_m) & (off <= mp.angle_tol_rad)
+
+    sit = lobes(mp.sit_d_m, mp.sit_theta_rad)
+    talk = lobes(mp.talk_d_m, mp.talk_theta_rad)
+    return jnp.where(user_state == UserState.SITTING, sit, jnp.where(user_state == UserState.TALKING, talk, walk))
+
+
+def others_geometry(state: EnvState, robot_radius: jax.Array, person_radius: jax.Array
+                    ) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Robot to other people (slots 1..P-1) for one env: centre distances (P-1,) [m], clearances (P-1,) [m]
+    (distance minus both radii), and the active mask (P-1,) bool (inactive slots are parked far away)."""
+    d = jnp.linalg.norm(state.people.pos[1:] - state.robot.pose[:2], axis=-1)
+    return d, d - robot_radius - person_radius, state.people.active[1:]
+
+
+def _per_case_init(k: int, n_others: int, terms: tuple[str, ...]) -> dict[str, Any]:
+    zf = jnp.zeros((k,), jnp.float32)
+    zb = jnp.zeros((k,), bool)
+    return {
+        "return": zf, "length": jnp.zeros((k,), jnp.int32), "ended": zb,
+        "reward_terms": {n: zf for n in terms}, **{o: zb for o in OUTCOMES},
+        "min_dist_m": jnp.full((k,), jnp.inf, jnp.float32), "min_clearance_m": jnp.full((k,), jnp.inf, jnp.float32),
+        "intrusions": jnp.zeros((k,), jnp.int32), "intrusion_steps": jnp.zeros((k,), jnp.int32),
+        "zone_steps": jnp.zeros((k,), jnp.int32), "jerk_abs": jnp.zeros((k, 2), jnp.float32),
+    }
+
+
+def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, keys: jax.Array, obs: jax.Array,
+                 states: EnvState, max_steps: int, mp: MetricParams = MetricParams(), chunk: int = 50
+                 ) -> dict[str, Any]:
+    """Run one masked episode per case from given reset ``states`` (leading axis K) and observations.
+
+    keys: (K,) typed PRNG keys of the cases (step t uses ``fold_in(key, t + 1)``).  max_steps, chunk:
+    static ints.  Returns per-case arrays (see the module docstring): ``return`` (K,) f32, ``length``
+    (K,) i32 steps, ``ended`` (K,) bool, the outcome flags (K,) bool, ``reward_terms`` {name: (K,) f32},
+    ``min_dist_m`` / ``min_clearance_m`` (K,) f32 (inf with no other person), ``intrusions`` /
+    ``intrusion_steps`` / ``zone_steps`` (K,) i32, ``jerk_abs`` (K, 2) f32 sums.  Pure; jit it.
+    """
+    k = keys.shape[0]
+    phys = env_params.physics
+    dt, r_robot, r_person = phys.sim.dt, phys.robot.radius, phys.sim.person_radius
+    core = jax.vmap(env._step_core, in_axes=(0, 0, 0, None))
+    terms = jax.eval_shape(lambda: core(keys, states, jnp.zeros((k, 2)), env_params))[5]["reward_terms"]
+    geo = jax.vmap(others_geometry, in_axes=(0, None, None))
+    zone = jax.vmap(in_preferred_zone, in_axes=(0, 0, 0, 0, None))
+    _, clear0, act0 = geo(states, r_robot, r_person)
+    carry0 = {
+        "obs": obs, "state": states, "acc": _per_case_init(k, clear0.shape[1], tuple(terms)),
+        "inside": act0 & (clear0 < mp.personal_space_m), "prev_a": jnp.zeros((k, 2), jnp.float32),
+    }
+
+    def step(c: dict[str, Any], t: jax.Array) -> tuple[dict[str, Any], None]:
+        acc = c["acc"]
+        action = policy(c["obs"], c["state"])
+        step_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, t + 1)
+        obs, new, reward, term, trunc, info, _ = core(step_keys, c["state"], action, env_params)
+        live = ~acc["ended"] & (t < max_steps)
+        lf, li = live.astype(jnp.float32), live.astype(jnp.int32)
+        dist, clear, active = geo(new, r_robot, r_person)
+        inside = active & (clear < mp.personal_space_m)
+        ppl = new.people
+        in_zone = zone(new.target.user_state, new.robot.pose[:, :2], ppl.pos[:, 0], ppl.yaw[:, 0], mp)
+        a = (new.robot.cmd - new.robot.prev_cmd) / dt
+        jerk = jnp.abs(a - c["prev_a"]) / dt
+        inf = jnp.float32(jnp.inf)
+        out = {
+            "return": acc["return"] + lf * reward,
+            "length": acc["length"] + li,
+            "ended": acc["ended"] | (live & (term | trunc)),
+            "reward_terms": {n: acc["reward_terms"][n] + lf * v for n, v in info["reward_terms"].items()},
+            **{o: acc[o] | (live & info[o]) for o in OUTCOMES},
+            "min_dist_m": jnp.where(live, jnp.minimum(acc["min_dist_m"], jnp.min(jnp.where(active, dist, inf), -1)),
+                                    acc["min_dist_m"]),
+            "min_clearance_m": jnp.where(
+                live, jnp.minimum(acc["min_clearance_m"], jnp.min(jnp.where(active, clear, inf), -1)),
+                acc["min_clearance_m"]),
+            "intrusions": acc["intrusions"] + li * jnp.sum(inside & ~c["inside"], -1),
+            "intrusion_steps": acc["intrusion_steps"] + li * jnp.any(inside, -1),
+            "zone_steps": acc["zone_steps"] + li * in_zone,
+            "jerk_abs": acc["jerk_abs"] + lf[:, None] * jerk,
+        }
+        return {"obs": obs, "state": new, "acc": out, "inside": inside, "prev_a": a}, None
+
+    n_chunks = -(-max_steps // chunk)
+
+    def chunk_body(lc: tuple[jax.Array, dict[str, Any]]) -> tuple[jax.Array, dict[str, Any]]:
+        i, c = lc
+        c, _ = jax.lax.scan(step, c, i * chunk + jnp.arange(chunk))
+        return i + 1, c
+
+    def more(lc: tuple[jax.Array, dict[str, Any]]) -> jax.Array:
+        i, c = lc
+        return (i < n_chunks) & ~jnp.all(c["acc"]["ended"])
+
+    _, final = jax.lax.while_loop(more, chunk_body, (jnp.int32(0), carry0))
+    return final["acc"]
+
+
+def rollout_protocol(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, case_ids: jax.Array,
+                     max_steps: int, mp: MetricParams = MetricParams(), chunk: int = 50) -> dict[str, Any]:
+    """Reset case ``i`` with ``jax.random.key(i)`` for each of ``case_ids`` (K,) int32 and run
+    :func:`rollout_from`.  Pure; jit it with ``max_steps`` and ``chunk`` static."""
+    keys = jax.vmap(jax.random.key)(case_ids)
+    obs, states = jax.vmap(env.reset, in_axes=(0, None))(keys, env_params)
+    return rollout_from(env, env_params, policy, keys, obs, states, max_steps, mp, chunk)
+
+
+def _mean_or_none(x: np.ndarray) -> float | None:
+    return float(np.mean(x)) if x.size else None
+
+
+def summarise_protocol(per_case: dict[str, Any], dt: float) -> dict[str, Any]:
+    """The report of one protocol run (host side, JSON-ready; see the module docstring for each metric).
+
+    ``avg_duration_s``: mean duration [s] of the goal episodes (None without any); ``avg_duration_all_s``:
+    over all episodes.  ``avg_reward``: mean over trials of the summed reward, total and per term.
+    Pooled rates: ``intrusions_per_min`` = all intrusions / all episode minutes, ``intrusion_time_frac``,
+    ``preferred_zone_frac`` = steps / all steps, ``mean_abs_jerk`` = |jerk| sums / all steps.
+    """
+    pc = jax.device_get(per_case)
+    means = summarise(per_case)  # the learner's means: return and term/<name>
+    flag = {o: np.asarray(pc[o], bool) for o in OUTCOMES}
+    ended = np.asarray(pc["ended"], bool)
+    length = np.asarray(pc["length"], np.int64)
+    dur = length * dt
+    steps = max(int(length.sum()), 1)
+    minutes = max(float(dur.sum()) / 60.0, 1e-12)
+    md, mc = np.asarray(pc["min_dist_m"]), np.asarray(pc["min_clearance_m"])
+    fin = np.isfinite(md)
+    jerk = np.asarray(pc["jerk_abs"], np.float64).sum(0) / steps
+    return {
+        "trials": int(length.size),
+        "goal": int(flag["success"].sum()),
+        "collision": int(flag["collision"].sum()),
+        "lost": int(flag["lost"].sum()),
+        "collision_and_lost": int((flag["collision"] & flag["lost"]).sum()),
+        "time_limit": int(flag["time_limit"].sum()),
+        "unfinished": int((~ended).sum()),
+        "avg_duration_s": _mean_or_none(dur[flag["success"]]),
+        "avg_duration_all_s": float(dur.mean()),
+        "avg_reward": {"total": means["return"], **{n: means[f"term/{n}"] for n in REWARD_TERMS}},
+        "min_dist_others_m": {"mean_of_episode_min": _mean_or_none(md[fin]),
+                              "overall_min": float(md[fin].min()) if fin.any() else None},
+        "min_clearance_others_m": {"mean_of_episode_min": _mean_or_none(mc[fin]),
+                                   "overall_min": float(mc[fin].min()) if fin.any() else None},
+        "intrusions_per_min": float(np.asarray(pc["intrusions"]).sum() / minutes),
+        "intrusion_time_frac": float(np.asarray(pc["intrusion_steps"]).sum() / steps),
+        "preferred_zone_frac": float(np.asarray(pc["zone_steps"]).sum() / steps),
+        "mean_abs_jerk": {"linear_m_s3": float(jerk[0]), "angular_rad_s3": float(jerk[1])},
+    }
+
+
+def case_list_version(cfg: Config, world_path: str | Path, trials: int) -> str:
+    """``cases-v1-<scenario>-n<trials>-<10 hex>``: the hash covers the world file's bytes, the scenario, the
+    number of trials and the config sections in :data:`EPISODE_SECTIONS` (``env`` without its world paths)."""
+    d = asdict(cfg)
+    fields = {s: d[s] for s in EPISODE_SECTIONS}
+    fields["env"] = {k: v for k, v in fields["env"].items() if k not in ("world", "test_world")}
+    h = hashlib.sha256()
+    h.update(CASE_LIST_FORMAT.encode())
+    h.update(resolve_path(str(world_path)).read_bytes())
+    h.update(json.dumps({"trials": int(trials), "config": fields}, sort_keys=True).encode())
+    return f"{CASE_LIST_FORMAT}-{cfg.env.user_state}-n{int(trials)}-{h.hexdigest()[:10]}"
+
+
+# -- policies ------------------------------------------------------------------------------------------------
+def _unflatten(arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+    """``{"params/trunk/conv1_kernel": a}`` -> nested dicts (the inverse of the export's flattening)."""
+    tree: dict[str, Any] = {}
+    for name, a in arrays.items():
+        node = tree
+        *parents, leaf = name.split("/")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = jnp.asarray(a)
+    return tree
+
+
+def exported_actor(policy_dir: str | Path) -> tuple[dict[str, Any], Callable[[jax.Array], jax.Array]]:
+    """``(meta, apply)`` for an exported policy: the flax Actor of ``meta["network"]`` rebuilt with the
+    exported arrays; ``apply(obs (K, *shape)) -> actions (K, 2)``, jittable.  Raises FileNotFoundError for
+    a missing directory, ConfigError without a network name, ValueError for an unknown one."""
+    from attend_jax.agents.ddpg.networks import Actor, get_spec
+    from attend_jax.export import load_policy
+
+    p = Path(policy_dir)
+    if not (p / "policy.json").is_file():
+        raise FileNotFoundError(f"{p}: no policy.json here (export one with scripts/train.py)")
+    meta, arrays = load_policy(p)
+    name = meta.get("network")
+    if not name:
+        raise ConfigError(f"{p}/policy.json: no 'network' name, cannot rebuild the actor")
+    spec = get_spec(name, tuple(meta["input"]["shape"]))
+    actor = Actor(spec)
+    variables = _unflatten(arrays)
+    return meta, lambda obs: actor.apply(variables, obs)
+
+
+def check_against_numpy(policy_dir: str | Path, apply: Callable[[jax.Array], jax.Array], obs: np.ndarray,
+                        atol: float = 1e-4) -> float:
+    """Max |JAX - numpy| action difference of the exported policy on ``obs`` (K, *shape); raises
+    ValueError above ``atol`` (the two forward passes must be the same function)."""
+    from attend_jax.export import load_policy, run_policy
+
+    meta, arrays = load_policy(policy_dir)
+    err = float(np.max(np.abs(np.asarray(apply(jnp.asarray(obs))) - run_policy(meta, arrays, obs))))
+    if not err <= atol:
+        raise ValueError(f"{policy_dir}: JAX and numpy forward passes differ by {err} > {atol}")
+    return err
+
+
+def geometric_batch_policy(env: AttendEnv, params: EnvParams, smooth: bool = False) -> BatchPolicy:
+    """The geometric attendant (:func:`attend_jax.rollout.make_policy` ``"geometric"``) vmapped.
+
+    ``smooth``: the same controller behind a rate limiter that keeps the commanded accelerations within the
+    reward thresholds (|dv|/dt <= ``acc_t_thresh``, |domega|/dt <= ``acc_r_thresh``, times 0.999 so float
+    rounding stays below the strict threshold): the acceleration terms (1)-(2) are then 0, which separates
+    what the geometric goals cost from what its bang-bang steering costs."""
+    from attend_jax.rollout import make_policy
+
+    act = jax.vmap(make_policy("geometric", env, params))
+    if not smooth:
+        return act
+    rob, rew, dt = params.physics.robot, params.reward, params.physics.sim.dt
+    scale = jnp.stack([rob.v_max, rob.w_max])
+    step_max = 0.999 * dt * jnp.stack([rew.acc_t_thresh, rew.acc_r_thresh]) / scale  # (2,) action units
+
+    def smoothed(obs: jax.Array, states: EnvState) -> jax.Array:
+        prev = states.robot.cmd / scale
+        return jnp.clip(prev + jnp.clip(act(obs, states) - prev, -step_max, step_max), -1.0, 1.0)
+
+    return smoothed
+
+
+#: baselines that ``--policy`` accepts by name (everything else is an exported-policy directory)
+BASELINES = ("geometric", "geometric_smooth")
+
+
+def protocol_config(policy: str, config: str | None = None, scenario: str | None = None,
+                    overrides: tuple[str, ...] = ()) -> Config:
+    """The config of a protocol run.  Config file: ``config``, else ``configs/<policy.json user_state>.yaml``
+    for an exported policy, else ``configs/walk.yaml``; ``scenario`` overrides ``env.user_state``.  An
+    exported policy sets ``obs.kind`` / ``obs.resolution`` / ``obs.window_m`` from its policy.json; the
+    geometric attendant, which ignores the observation, gets ``obs.kind=lid`` (the cheapest; observations
+    do not change the episodes)."""
+    sets = list(overrides)
+    if policy in BASELINES:
+        sets.append("obs.kind=lid")
+        default = "configs/walk.yaml"
+    else:
+        p = Path(policy)
+        if not (p / "policy.json").is_file():
+            raise FileNotFoundError(f"{p}: no policy.json here (export one with scripts/train.py)")
+        meta = json.loads((p / "policy.json").read_text())
+        inp = meta["input"]
+        sets.append(f"obs.kind={inp['obs_kind']}")
+        if inp.get("resolution"):
+            sets.append(f"obs.resolution={inp['resolution']}")
+        if inp.get("window_m"):
+            sets.append(f"obs.window_m={float(inp['window_m'])}")
+        default = f"configs/{meta.get('user_state', 'walk')}.yaml"
+    cfg_path = resolve_path(config or default)
+    if scenario:
+        sets.append(f"env.user_state={scenario}")
+    return load_config(cfg_path, sets)
+
+
+def batch_policy_for(policy: str, env: AttendEnv, params: EnvParams) -> BatchPolicy:
+    """A :data:`BatchPolicy` for a baseline name or an exported-policy directory (the exported actor is
+    checked against the numpy forward pass on the first four cases' reset observations)."""
+    if policy in BASELINES:
+        return geometric_batch_policy(env, params, smooth=policy == "geometric_smooth")
+    meta, apply = exported_actor(policy)
+    if tuple(meta["input"]["shape"]) != tuple(env.observation_shape):
+        raise ConfigError(f"{policy}: policy input shape {tuple(meta['input']['shape'])} does not match the "
+                         f"env's observation {tuple(env.observation_shape)}")
+    obs0, _ = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(jax.vmap(jax.random.key)(jnp.arange(4)), params)
+    check_against_numpy(policy, apply, np.asarray(obs0))
+    return lambda obs, states: apply(obs)
+
+
+# compiled protocol programs, keyed by everything they depend on (repeat runs in one process skip compiling)
+_PROGRAMS: dict[tuple, tuple] = {}
+
+
+def evaluate(policy: str, cfg: Config, world: str | None = None, trials: int = 500,
+             max_steps: int | None = None, chunk: int = 50, mp: MetricParams = MetricParams()
+             ) -> tuple[dict[str, Any], dict[str, float]]:
+    """Run the protocol: ``policy`` is a name in :data:`BASELINES` or an exported-policy directory;
+    ``world`` defaults to ``cfg.env.test_world`` (env2).  ``max_steps`` (default: the episode limit) cuts
+    episodes short (for tests; cut cases count as ``unfinished``).  Returns (report, timing [s]:
+    ``compile_s`` (0 when this process already compiled the same program), ``run_s``)."""
+    world_path = str(world or cfg.env.test_world)
+    key = (policy, cfg, world_path, int(trials), max_steps, int(chunk), mp)
+    t0 = time.perf_counter()
+    if key not in _PROGRAMS:
+        env, params = make_env(cfg, world=world_path)
+        limit = episode_step_limit(env, cfg) if max_steps is None else int(max_steps)
+        batch_policy = batch_policy_for(policy, env, params)
+        fn = jax.jit(lambda ids, ep: rollout_protocol(env, ep, batch_policy, ids, limit, mp, chunk))
+        case_ids = jnp.arange(trials, dtype=jnp.int32)
+        _PROGRAMS[key] = (env, params, limit, case_ids, fn.lower(case_ids, params).compile())
+    env, params, limit, case_ids, compiled = _PROGRAMS[key]
+    t1 = time.perf_counter()
+    per_case = jax.block_until_ready(compiled(case_ids, params))
+    t2 = time.perf_counter()
+    report = {
+        "policy": policy, "scenario": cfg.env.user_state, "world": env.world.name,
+        "case_list_version": case_list_version(cfg, world_path, trials), "max_steps": limit,
+        **summarise_protocol(per_case, float(cfg.env.dt)),
+    }
+    return report, {"compile_s": t1 - t0, "run_s": t2 - t1}

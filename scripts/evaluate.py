@@ -1,0 +1,83 @@
+"""The 500-case evaluation protocol (paper Sec. V) for an exported policy or a baseline.
+
+    python scripts/evaluate.py --policy out/walk --trials 500 --json
+    python scripts/evaluate.py --policy geometric --world configs/worlds/env2.yaml --trials 500 --json
+
+Case i = seed i, all cases vmapped, one episode each (definitions: attend_jax/evaluation.py).  ``--policy``
+is an exported-policy directory (policy.json + policy.npz) or a baseline name: ``geometric`` (the
+non-learned attendant of attend_jax/baselines.py) or ``geometric_smooth`` (the same, rate-limited to the
+reward's acceleration thresholds).  The config is ``--config``, else configs/<policy's user state>.yaml,
+else configs/walk.yaml; ``--scenario`` overrides its user state; the world defaults to the config's
+env.test_world (env2).  Prints the case list's version, then the report (a table, or JSON with --json);
+compile and run times go to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from attend_jax.cli import run_cli  # noqa: E402
+
+
+def _fmt(x: object) -> str:
+    return "-" if x is None else f"{x:.3f}" if isinstance(x, float) else str(x)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--policy", default="geometric", help="exported-policy dir, 'geometric' or 'geometric_smooth'")
+    ap.add_argument("--world", default=None, help="world file (default: the config's env.test_world)")
+    ap.add_argument("--trials", type=int, default=500)
+    ap.add_argument("--config", default=None)
+    ap.add_argument("--scenario", default=None, choices=["walk", "stand", "sit", "talk", "combined"])
+    ap.add_argument("--set", action="append", default=[], metavar="section.key=value")
+    ap.add_argument("--max-steps", type=int, default=None, help="cut episodes short (tests; default: time limit)")
+    ap.add_argument("--chunk", type=int, default=50, help="steps per scan chunk between all-done checks")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+
+    def go() -> None:
+        from attend_jax.config import ConfigError
+        from attend_jax.evaluation import evaluate, protocol_config
+
+        if args.trials < 1:
+            raise ConfigError(f"--trials: must be >= 1, got {args.trials}")
+        cfg = protocol_config(args.policy, args.config, args.scenario, tuple(args.set))
+        report, timing = evaluate(args.policy, cfg, world=args.world, trials=args.trials,
+                                  max_steps=args.max_steps, chunk=args.chunk)
+        print(f"compile {timing['compile_s']:.1f} s, run {timing['run_s']:.1f} s", file=sys.stderr)
+        if args.json:
+            print(json.dumps(report, indent=2))
+            return
+        print(f"case list: {report['case_list_version']}")
+        r = report["avg_reward"]
+        rows = [
+            ("policy / scenario / world", f"{report['policy']} / {report['scenario']} / {report['world']}"),
+            ("avg duration of goal episodes [s]", report["avg_duration_s"]),
+            ("avg duration of all episodes [s]", report["avg_duration_all_s"]),
+            ("trial / goal / collision / lost", f"{report['trials']} / {report['goal']} / {report['collision']} / "
+             f"{report['lost']}"),
+            ("time limit / collision+lost / unfinished",
+             f"{report['time_limit']} / {report['collision_and_lost']} / {report['unfinished']}"),
+            ("reward total", r["total"]), ("  relative position", r["relative_position"]),
+            ("  trans. acc.", r["trans_acc"]), ("  rot. acc.", r["rot_acc"]), ("  heading", r["heading"]),
+            ("  episode end", r["episode_end"]),
+            ("min dist to others [m] (mean of episode min)", report["min_dist_others_m"]["mean_of_episode_min"]),
+            ("personal-space intrusions / min", report["intrusions_per_min"]),
+            ("time in preferred zone", report["preferred_zone_frac"]),
+            ("mean |jerk| v [m/s^3] / omega [rad/s^3]",
+             f"{report['mean_abs_jerk']['linear_m_s3']:.2f} / {report['mean_abs_jerk']['angular_rad_s3']:.2f}"),
+        ]
+        for name, val in rows:
+            print(f"{name:46s} {_fmt(val)}")
+
+    run_cli(go)
+
+
+if __name__ == "__main__":
+    main()
