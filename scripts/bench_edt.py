@@ -3,15 +3,25 @@
     python scripts/bench_edt.py [--batch 4096] [--n 50] [--reps 5] [--json]
 
 Prints ``edt_maps_per_s`` (one N x N channel per map, jit(vmap) over --batch maps, steady state, after
-block_until_ready), ``scipy_edt_maps_per_s`` (scipy.ndimage.distance_transform_edt, one map at a time),
+block_until_ready; best of --reps), ``edt_old_maps_per_s`` (the previous all-int16 transform,
+``maps._edt_separable_full``, timed interleaved with the new one in the same process because the machine is
+shared) and ``edt_speedup`` (median over the --reps interleaved pairs of old time / new time),
+``edt_cpu_speedup`` (ratio of the best process CPU times, less sensitive to the other
+engineers' load than wall time), ``scipy_edt_maps_per_s`` (scipy.ndimage.distance_transform_edt, one map at a time),
 ``compile_s`` (first call of the jitted EDT), and for context ``ldm_obs_envs_per_s`` / ``ldm_obs_compile_s``:
 local_maps + ldm of one env (720 hits, target, 11 others) vmapped over --batch envs.
+
+glibc serves allocations above its mmap threshold (at most 32 MiB by default) with fresh pages, so every
+call page-faults its whole output (40 MB of float32 at B = 4096, N = 50): run with
+``MALLOC_MMAP_THRESHOLD_=4294967296 MALLOC_TRIM_THRESHOLD_=4294967296`` to measure the kernels
+themselves; ``malloc_mmap_threshold`` in the output records which setting was used.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -20,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy import ndimage
 
-from attend_jax.maps import distance_transform, ldm, local_maps
+from attend_jax.maps import _edt_separable_full, distance_transform, ldm, local_maps
 
 
 def _time(fn, args, reps: int) -> tuple[float, float]:
@@ -30,14 +40,26 @@ def _time(fn, args, reps: int) -> tuple[float, float]:
     t0 = time.perf_counter()
     for _ in range(reps):
         jax.block_until_ready(fn(*args))
-    return compile_s, (time.perf_counter() - t0) / reps
+    return compile_s, (time.perf_counter() - t0) / max(reps, 1)
 
 
 def run(batch: int = 4096, n: int = 50, reps: int = 5) -> dict:
     rng = np.random.default_rng(0)
     masks = rng.random((batch, n, n)) < 0.02
     edt = jax.jit(jax.vmap(distance_transform))
-    compile_s, step_s = _time(edt, (jnp.asarray(masks),), reps)
+    edt_old = jax.jit(jax.vmap(_edt_separable_full))
+    m_dev = jnp.asarray(masks)
+    compile_s, _ = _time(edt, (m_dev,), 0)
+    old_compile_s, _ = _time(edt_old, (m_dev,), 0)
+    new_t, old_t, new_cpu, old_cpu = [], [], [], []
+    for _ in range(reps):  # interleaved: both see the same background load
+        for fn, wall, cpu in ((edt_old, old_t, old_cpu), (edt, new_t, new_cpu)):
+            c0 = time.process_time()
+            wall.append(_time(fn, (m_dev,), 1)[1])
+            cpu.append((time.process_time() - c0) / 2.0)  # _time ran fn twice (warm call + timed call)
+    step_s, old_step_s = min(new_t), min(old_t)
+    speedup = float(np.median(np.asarray(old_t) / np.asarray(new_t)))
+    cpu_speedup = float(min(old_cpu) / min(new_cpu))
     n_sc = 200
     t0 = time.perf_counter()
     for k in range(n_sc):
@@ -59,6 +81,13 @@ def run(batch: int = 4096, n: int = 50, reps: int = 5) -> dict:
     obs_compile_s, obs_step_s = _time(obs, args, reps)
     return {
         "edt_maps_per_s": batch / step_s,
+        "edt_old_maps_per_s": batch / old_step_s,
+        "edt_speedup": speedup,
+        "edt_cpu_s_per_batch": min(new_cpu),
+        "edt_old_cpu_s_per_batch": min(old_cpu),
+        "edt_cpu_speedup": cpu_speedup,
+        "malloc_mmap_threshold": os.environ.get("MALLOC_MMAP_THRESHOLD_", "glibc default"),
+        "edt_old_compile_s": old_compile_s,
         "scipy_edt_maps_per_s": scipy_rate,
         "compile_s": compile_s,
         "ldm_obs_envs_per_s": batch / obs_step_s,
