@@ -206,15 +206,6 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
     return final["acc"]
 
 
-def rollout_protocol(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, case_ids: jax.Array,
-                     max_steps: int, mp: MetricParams = MetricParams(), chunk: int = 50) -> dict[str, Any]:
-    """Reset case ``i`` with ``jax.random.key(i)`` for each of ``case_ids`` (K,) int32 and run
-    :func:`rollout_from`.  Pure; jit it with ``max_steps`` and ``chunk`` static."""
-    keys = jax.vmap(jax.random.key)(case_ids)
-    obs, states = jax.vmap(env.reset, in_axes=(0, None))(keys, env_params)
-    return rollout_from(env, env_params, policy, keys, obs, states, max_steps, mp, chunk)
-
-
 def _mean_or_none(x: np.ndarray) -> float | None:
     return float(np.mean(x)) if x.size else None
 
@@ -389,34 +380,83 @@ def batch_policy_for(policy: str, env: AttendEnv, params: EnvParams) -> BatchPol
     return lambda obs, states: apply(obs)
 
 
-# compiled protocol programs, keyed by everything they depend on (repeat runs in one process skip compiling)
-_PROGRAMS: dict[tuple, tuple] = {}
+class Protocol:
+    """The compiled protocol for one (policy, config, world): ``reset`` the cases, ``run`` them, ``report``.
+
+    Programs are compiled ahead of time per input shape (``compile_s`` accumulates their compile time), so
+    a test can run the same program on hand-made reset states."""
+
+    def __init__(self, policy: str, cfg: Config, world: str | None = None, max_steps: int | None = None,
+                 chunk: int = 50, mp: MetricParams = MetricParams()) -> None:
+        self.policy, self.cfg, self.mp = policy, cfg, mp
+        self.world_path = str(world or cfg.env.test_world)
+        self.env, self.params = make_env(cfg, world=self.world_path)
+        self.max_steps = episode_step_limit(self.env, cfg) if max_steps is None else int(max_steps)
+        batch_policy = batch_policy_for(policy, self.env, self.params)
+        env, limit = self.env, self.max_steps
+
+        def reset(case_ids: jax.Array, ep: EnvParams) -> tuple[jax.Array, jax.Array, EnvState]:
+            keys = jax.vmap(jax.random.key)(case_ids)
+            obs, states = jax.vmap(env.reset, in_axes=(0, None))(keys, ep)
+            return keys, obs, states
+
+        def run(keys: jax.Array, obs: jax.Array, states: EnvState, ep: EnvParams) -> dict[str, Any]:
+            return rollout_from(env, ep, batch_policy, keys, obs, states, limit, mp, chunk)
+
+        self._fns = {"reset": jax.jit(reset), "run": jax.jit(run)}
+        self._compiled: dict[tuple, Any] = {}
+        self.compile_s = 0.0
+
+    def _call(self, name: str, *args: Any) -> Any:
+        sig = (name, *((x.shape, str(x.dtype)) for x in jax.tree.leaves(args)))
+        if sig not in self._compiled:
+            t0 = time.perf_counter()
+            self._compiled[sig] = self._fns[name].lower(*args, self.params).compile()
+            self.compile_s += time.perf_counter() - t0
+        return self._compiled[sig](*args, self.params)
+
+    def reset(self, case_ids: jax.Array) -> tuple[jax.Array, jax.Array, EnvState]:
+        """(keys (K,) typed PRNG keys, observations (K, *obs_shape), states) of cases ``case_ids`` (K,) int32."""
+        return self._call("reset", jnp.asarray(case_ids, jnp.int32))
+
+    def run(self, keys: jax.Array, obs: jax.Array, states: EnvState) -> dict[str, Any]:
+        """Per-case arrays of :func:`rollout_from` (blocks until done)."""
+        return jax.block_until_ready(self._call("run", keys, obs, states))
+
+    def report(self, per_case: dict[str, Any]) -> dict[str, Any]:
+        """The JSON report: identification, case-list version and :func:`summarise_protocol`."""
+        trials = int(np.asarray(per_case["length"]).size)
+        return {
+            "policy": self.policy, "scenario": self.cfg.env.user_state, "world": self.env.world.name,
+            "case_list_version": case_list_version(self.cfg, self.world_path, trials),
+            "max_steps": self.max_steps, **summarise_protocol(per_case, float(self.cfg.env.dt)),
+        }
+
+
+# protocols built in this process, keyed by everything they depend on (repeat runs skip compiling)
+_PROTOCOLS: dict[tuple, Protocol] = {}
+
+
+def get_protocol(policy: str, cfg: Config, world: str | None = None, max_steps: int | None = None,
+                 chunk: int = 50, mp: MetricParams = MetricParams()) -> Protocol:
+    """The :class:`Protocol` for these arguments, built once per process."""
+    key = (policy, cfg, str(world or cfg.env.test_world), max_steps, int(chunk), mp)
+    if key not in _PROTOCOLS:
+        _PROTOCOLS[key] = Protocol(policy, cfg, world, max_steps, chunk, mp)
+    return _PROTOCOLS[key]
 
 
 def evaluate(policy: str, cfg: Config, world: str | None = None, trials: int = 500,
              max_steps: int | None = None, chunk: int = 50, mp: MetricParams = MetricParams()
              ) -> tuple[dict[str, Any], dict[str, float]]:
-    """Run the protocol: ``policy`` is a name in :data:`BASELINES` or an exported-policy directory;
-    ``world`` defaults to ``cfg.env.test_world`` (env2).  ``max_steps`` (default: the episode limit) cuts
-    episodes short (for tests; cut cases count as ``unfinished``).  Returns (report, timing [s]:
-    ``compile_s`` (0 when this process already compiled the same program), ``run_s``)."""
-    world_path = str(world or cfg.env.test_world)
-    key = (policy, cfg, world_path, int(trials), max_steps, int(chunk), mp)
+    """Run the protocol on cases 0..trials-1: ``policy`` is a name in :data:`BASELINES` or an
+    exported-policy directory; ``world`` defaults to ``cfg.env.test_world`` (env2).  ``max_steps`` (default:
+    the episode limit) cuts episodes short (for tests; cut cases count as ``unfinished``).  Returns
+    (report, timing [s]: ``compile_s`` (0 when this process already compiled it), ``run_s``)."""
+    proto = get_protocol(policy, cfg, world, max_steps, chunk, mp)
+    c0 = proto.compile_s
     t0 = time.perf_counter()
-    if key not in _PROGRAMS:
-        env, params = make_env(cfg, world=world_path)
-        limit = episode_step_limit(env, cfg) if max_steps is None else int(max_steps)
-        batch_policy = batch_policy_for(policy, env, params)
-        fn = jax.jit(lambda ids, ep: rollout_protocol(env, ep, batch_policy, ids, limit, mp, chunk))
-        case_ids = jnp.arange(trials, dtype=jnp.int32)
-        _PROGRAMS[key] = (env, params, limit, case_ids, fn.lower(case_ids, params).compile())
-    env, params, limit, case_ids, compiled = _PROGRAMS[key]
-    t1 = time.perf_counter()
-    per_case = jax.block_until_ready(compiled(case_ids, params))
-    t2 = time.perf_counter()
-    report = {
-        "policy": policy, "scenario": cfg.env.user_state, "world": env.world.name,
-        "case_list_version": case_list_version(cfg, world_path, trials), "max_steps": limit,
-        **summarise_protocol(per_case, float(cfg.env.dt)),
-    }
-    return report, {"compile_s": t1 - t0, "run_s": t2 - t1}
+    per_case = proto.run(*proto.reset(jnp.arange(trials, dtype=jnp.int32)))
+    total = time.perf_counter() - t0
+    compile_s = proto.compile_s - c0
+    return proto.report(per_case), {"compile_s": compile_s, "run_s": total - compile_s}
