@@ -152,12 +152,28 @@ def _row_pass(g: jax.Array, dt: jnp.dtype, literal_offsets: bool) -> jax.Array:
 
 #: widest map for which the row pass uses literal offsets (measured: faster at W = 25 / 50, slower at 100)
 _ROW_LITERAL_MAX_W: int = 64
+#: (exclusive, inclusive) range of W where the final sqrt runs in its own kernel (``_finish_split``):
+#: measured 1.3x on the whole transform at W = 50, neutral at 75 / 100, a loss at 25 (there the extra
+#: kernel's pass over the batch costs more than the narrow row loop saves)
+_SPLIT_FINISH_W: tuple[int, int] = (32, 64)
 
 
 def _finish(mask: jax.Array, d2: jax.Array) -> jax.Array:
     """Exact squared distances -> float32 distances, ``EMPTY_DISTANCE`` everywhere for an empty mask."""
     dist = jnp.sqrt(d2.astype(jnp.float32))
     return jnp.where(jnp.any(mask), dist, jnp.float32(EMPTY_DISTANCE))
+
+
+def _finish_split(d2: jax.Array, cap: int) -> jax.Array:
+    """:func:`_finish` computed from ``d2`` alone, in its own kernel.
+
+    Empty test: with no occupied cell every ``d2`` is ``cap^2``, and with one every ``d2`` is
+    ``<= (H-1)^2 + (W-1)^2 < cap^2``, so ``min(d2) >= cap^2`` iff the mask is empty.  The reduction gives
+    ``d2`` a second consumer, so XLA keeps the int16 row-pass loop and the float32 ``sqrt`` in separate
+    kernels; fused, the whole row chain ran at float32 vector width (N = 50: 55 -> 42 ms per 4096 maps).
+    """
+    empty = jnp.min(d2) >= cap * cap
+    return jnp.where(empty, jnp.float32(EMPTY_DISTANCE), jnp.sqrt(d2.astype(jnp.float32)))
 
 
 def _edt_separable_full(mask: jax.Array) -> jax.Array:
@@ -181,8 +197,10 @@ def distance_transform(mask: jax.Array) -> jax.Array:
     """
     h, w = mask.shape
     col_dt, row_dt, cap = _pass_dtypes(h, w)
-    g = _column_pass(mask, col_dt, cap)
-    return _finish(mask, _row_pass(g, row_dt, literal_offsets=w <= _ROW_LITERAL_MAX_W))
+    d2 = _row_pass(_column_pass(mask, col_dt, cap), row_dt, literal_offsets=w <= _ROW_LITERAL_MAX_W)
+    if _SPLIT_FINISH_W[0] < w <= _SPLIT_FINISH_W[1]:
+        return _finish_split(d2, cap)
+    return _finish(mask, d2)
 
 
 def cell_centres(resolution: int, window_m: float) -> tuple[jax.Array, jax.Array]:
