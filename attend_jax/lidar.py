@@ -72,6 +72,8 @@ MAX_DISCS_PER_SECTOR = 6
 FALLBACK_FRACTION = 1.0 / 32.0
 
 _TINY = 1.0e-12
+#: most primitives reduced in one packed-key group (static): the slot takes ceil(log2 K) mantissa bits
+MAX_GROUP_SLOTS = 32
 
 
 def _to_local(pose: jax.Array, x: jax.Array, y: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -284,7 +286,7 @@ def _raycast_culled(pose, walls, discs, wall_mask, disc_mask, max_range, min_ran
 
 
 @functools.cache
-def _make_raycast(n_beams: int):
+def _make_raycast_sectors(n_beams: int):
     dense = functools.partial(_raycast_dense, n_beams=n_beams)
     culled = functools.partial(_raycast_culled, n_beams=n_beams)
 
@@ -320,6 +322,120 @@ def _make_raycast(n_beams: int):
     return cast
 
 
+
+def _bits(x: jax.Array, dtype) -> jax.Array:
+    return jax.lax.bitcast_convert_type(x, dtype)
+
+
+def _groups(n: int) -> tuple[int, int]:
+    """(groups, slots per group) for n primitives: groups of at most :data:`MAX_GROUP_SLOTS` slots."""
+    g = -(-n // MAX_GROUP_SLOTS)
+    return g, -(-n // g)
+
+
+def _pad_to(x: jax.Array, n: int, fill: float) -> jax.Array:
+    return x if x.shape[0] == n else jnp.concatenate([x, jnp.full((n - x.shape[0],), fill, x.dtype)])
+
+
+def _raycast_fused(pose, walls, discs, wall_mask, disc_mask, max_range, min_range, *, n_beams):
+    """Dense scan as a few fused (beam x primitive) reductions with packed keys; see the module docstring."""
+    ax, ay = _to_local(pose, walls[:, 0], walls[:, 1])
+    bx, by = _to_local(pose, walls[:, 2], walls[:, 3])
+    cr = ax * by - ay * bx
+    swap = cr < 0.0  # orient counter-clockwise as seen from the sensor
+    ax, bx = jnp.where(swap, bx, ax), jnp.where(swap, ax, bx)
+    ay, by = jnp.where(swap, by, ay), jnp.where(swap, ay, by)
+    cr = jnp.abs(cr)
+    # a masked or degenerate wall (sensor on its line) gets inverse range 0 everywhere: never a hit
+    icr = jnp.where(wall_mask & (cr > _TINY), 1.0 / jnp.maximum(cr, _TINY), 0.0)
+
+    cx, cy = _to_local(pose, discs[:, 0], discs[:, 1])
+    r = discs[:, 2]
+    inside = disc_mask & (cx * cx + cy * cy < r * r)
+    # a ray hits disc j iff r^2 - q^2 >= -lim_j (q: the centre's distance from the ray line; GRAZE_TOL_M rim);
+    # lim = -inf marks a masked disc (never hit)
+    lim = jnp.where(disc_mask & ~inside, -(2.0 * r * GRAZE_TOL_M + GRAZE_TOL_M ** 2), jnp.inf)
+    r2 = r * r
+
+    n_w, n_d = walls.shape[0], discs.shape[0]
+    gw, kw = _groups(n_w)
+    gd, kd = _groups(n_d)
+    bw, bd = max(1, math.ceil(math.log2(kw))), max(1, math.ceil(math.log2(kd)))
+    low_w, low_d = (1 << bw) - 1, (1 << bd) - 1
+    ax, ay, bx, by = (_pad_to(v, gw * kw, 0.0) for v in (ax, ay, bx, by))
+    icr = _pad_to(icr, gw * kw, 0.0)
+    cx, cy, r2 = (_pad_to(v, gd * kd, 0.0) for v in (cx, cy, r2))
+    lim = _pad_to(lim, gd * kd, jnp.inf)
+
+    sym = n_beams % 2 == 0  # beam k + n/2 is beam k reversed: share every product (module docstring)
+    n_half = n_beams // 2 if sym else n_beams
+    c_np, s_np = _beam_dirs(n_beams, n_half)
+    c, s = jnp.asarray(c_np)[:, None], jnp.asarray(s_np)[:, None]  # (H, 1)
+    slot_w = jnp.asarray((low_w - np.arange(kw)).astype(np.int32))  # low bits: ties go to the lowest slot
+    slot_d = jnp.asarray(np.arange(kd, dtype=np.uint32))
+    u_max = np.uint32(0xFFFFFFFF)
+
+    def wall_keys(g: int) -> jax.Array:
+        """(n_beams,) int32 max key of wall group g: inverse range (t1 + t2) / cross(a, b), covered iff
+        t1 = cross(a, d) >= 0 and t2 = cross(d, b) >= 0 (for the reversed beam: both <= 0, inverse range negated)."""
+        sl = lambda v: v[None, g * kw:(g + 1) * kw]  # noqa: E731
+        t1 = sl(ax) * s - sl(ay) * c  # (H, Kw)
+        t2 = sl(by) * c - sl(bx) * s
+        inv = (t1 + t2) * sl(icr)
+        key_f = jnp.where((t1 >= 0.0) & (t2 >= 0.0), (_bits(inv, jnp.int32) & ~low_w) | slot_w, 0)
+        if not sym:
+            return jnp.max(key_f, axis=1)
+        key_b = jnp.where((t1 <= 0.0) & (t2 <= 0.0), (_bits(-inv, jnp.int32) & ~low_w) | slot_w, 0)
+        # one variadic reduction keeps the shared products in one fused loop (two reductions would not)
+        kf, kb = jax.lax.reduce((key_f, key_b), (np.int32(0), np.int32(0)),
+                                lambda x, y: (jnp.maximum(x[0], y[0]), jnp.maximum(x[1], y[1])), (1,))
+        return jnp.concatenate([kf, kb])
+
+    def disc_keys(g: int) -> jax.Array:
+        """(n_beams,) uint32 min key of disc group g: range m - sqrt(r^2 - q^2), m the centre's distance along
+        the beam, q its distance from the beam's line (reversed beam: m -> -m).  Behind or missed: the key of
+        -1.0, which as uint32 orders above every non-negative float."""
+        sl = lambda v: v[None, g * kd:(g + 1) * kd]  # noqa: E731
+        m = sl(cx) * c + sl(cy) * s  # (H, Kd)
+        q = sl(cy) * c - sl(cx) * s
+        h = sl(r2) - q * q
+        ok = h >= sl(lim)
+        root = jnp.sqrt(jnp.maximum(h, 0.0))
+        key = lambda t: (_bits(jnp.where(ok, t, -1.0), jnp.uint32)  # noqa: E731
+                         & np.uint32(~low_d & 0xFFFFFFFF)) | slot_d
+        if not sym:
+            return jnp.min(key(m - root), axis=1)
+        kf, kb = jax.lax.reduce((key(m - root), key(-m - root)), (u_max, u_max),
+                                lambda x, y: (jnp.minimum(x[0], y[0]), jnp.minimum(x[1], y[1])), (1,))
+        return jnp.concatenate([kf, kb])
+
+    # --- decode: the key's high bits are the float truncated to 23 - bits mantissa bits; take the bucket middle
+    r_w = jnp.full((n_beams,), jnp.inf, jnp.float32)
+    idx_w = jnp.zeros((n_beams,), jnp.int32)
+    for g in range(gw):
+        k = wall_keys(g)
+        inv_g = _bits(k & ~low_w, jnp.float32) * (1.0 + 2.0 ** (bw - 24))
+        rg = jnp.where(inv_g > 0.0, 1.0 / jnp.maximum(inv_g, _TINY), jnp.inf)
+        better = rg < r_w
+        r_w, idx_w = jnp.where(better, rg, r_w), jnp.where(better, g * kw + low_w - (k & low_w), idx_w)
+    r_d = jnp.full((n_beams,), jnp.inf, jnp.float32)
+    idx_d = jnp.zeros((n_beams,), jnp.int32)
+    for g in range(gd):
+        k = disc_keys(g)
+        hit_g = k < np.uint32(0x80000000)
+        rg = jnp.where(hit_g, _bits(k & np.uint32(~low_d & 0xFFFFFFFF), jnp.float32) * (1.0 + 2.0 ** (bd - 24)),
+                       jnp.inf)
+        better = rg < r_d
+        r_d = jnp.where(better, rg, r_d)
+        idx_d = jnp.where(better, g * kd + (k & np.uint32(low_d)).astype(jnp.int32), idx_d)
+    return _finish(r_w, idx_w, r_d, idx_d, inside, n_w, max_range, min_range)
+
+
+@functools.cache
+def _make_raycast(n_beams: int):
+    return functools.partial(_raycast_fused, n_beams=n_beams)
+
+
 def raycast(
     pose: jax.Array,
     walls: jax.Array,
@@ -345,6 +461,11 @@ def raycast(
     Returns:
         ranges (n_beams,) float32 in [min_range, max_range] [m]; hit (n_beams,) int32 in [-1, S + C).
     """
+    return _cast_with(_make_raycast, pose, walls, discs, n_beams, max_range, wall_mask, disc_mask, min_range)
+
+
+def _cast_with(maker, pose, walls, discs, n_beams, max_range, wall_mask, disc_mask, min_range):
+    """Normalise :func:`raycast`'s arguments and run the scan ``maker(n_beams)``."""
     walls = jnp.asarray(walls, jnp.float32).reshape(-1, 4)
     discs = jnp.asarray(discs, jnp.float32).reshape(-1, 3)
     if walls.shape[0] == 0:  # keep shapes non-empty; a masked dummy wall is never hit
@@ -356,13 +477,31 @@ def raycast(
         discs, disc_mask = jnp.zeros((1, 3), jnp.float32), jnp.zeros((1,), bool)
     wall_mask = jnp.ones(walls.shape[0], bool) if wall_mask is None else jnp.asarray(wall_mask, bool)
     disc_mask = jnp.ones(discs.shape[0], bool) if disc_mask is None else jnp.asarray(disc_mask, bool)
-    rng, hit = _make_raycast(int(n_beams))(
+    rng, hit = maker(int(n_beams))(
         jnp.asarray(pose, jnp.float32), walls, discs, wall_mask, disc_mask,
         jnp.asarray(max_range, jnp.float32), jnp.asarray(min_range, jnp.float32),
     )
     if n_walls_real != walls.shape[0]:  # the dummy wall shifted disc indices by one
         hit = jnp.where(hit >= 0, hit - 1, hit)
     return rng, hit
+
+
+def _raycast_sectors(
+    pose: jax.Array,
+    walls: jax.Array,
+    discs: jax.Array,
+    n_beams: int,
+    max_range: float | jax.Array,
+    wall_mask: jax.Array | None = None,
+    disc_mask: jax.Array | None = None,
+    min_range: float | jax.Array = 0.0,
+) -> tuple[jax.Array, jax.Array]:
+    """The previous raycaster (sector culling + exact fallback), same contract as :func:`raycast`.
+
+    Kept for ``scripts/bench_raycast.py`` (old vs new in one run) and its own oracle test.
+    """
+    return _cast_with(_make_raycast_sectors, pose, walls, discs, n_beams, max_range, wall_mask, disc_mask,
+                      min_range)
 
 
 def raycast_dense(
