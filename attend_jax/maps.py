@@ -35,7 +35,7 @@ Distance transform
 
 Both passes are an unrolled chain of minima over the ``N`` candidates (``N^2`` cells x ``N`` terms), which
 XLA:CPU fuses into one elementwise loop per pass without materialising ``N^3``; at N = 50 the two loops
-run at ~18 G terms/s, close to the int16 SIMD peak of one core, so the cost is the term count.  The column
+run at ~20-25 G terms/s, near the int16 SIMD peak of one core, so the cost is the term count.  The column
 pass only holds 1-D distances ``<= cap + N - 1 <= 241`` (for ``N <= 100``), so it runs in **uint8** (twice
 the lanes of int16); the row pass holds squared distances up to ``(N-1)^2 + cap^2 <= 29965`` and runs in
 int16 (larger maps widen, ``_pass_dtypes``).  The per-term offsets ``|i - i'|`` and ``(j - j')^2`` are
@@ -45,20 +45,23 @@ Measured (process CPU time of jit(vmap) over B = 4096 maps at N = 50 unless stat
 AMD EPYC at load 4-8, old and new interleaved in one process; ``scripts/bench_edt.py``):
 
 * this module vs the previous all-int16/iota chain (``_edt_separable_full``, kept for the benchmark):
-  1.12-1.26x at N = 50, ~1.3x at N = 25, ~1.0x at N = 100 (there the column literals give ~2 % and the
-  row literals lose ~20 %, hence ``_ROW_LITERAL_MAX_W``).  Per pass at N = 50: uint8 column chain 16.5 ms
-  vs 28 ms int16; row chain 21 ms with literals vs 42 ms with iota, alone; fused with the final
-  ``sqrt`` (f32 lanes) the row loop costs ~35 ms either way.
+  1.5-1.6x at N = 38 / 50 (N = 50: 41 vs 64 ms per 4096 maps), ~1.1x at N = 25, ~1.05x at N = 75 / 100;
+  inside ``ldm`` (3 channels, 12 288 maps, working set past the caches) 1.28x (188 vs 241 ms).
+  Contributions at N = 50: uint8 column chain 16.5 ms vs 28 ms int16; row chain 19-21 ms with literal
+  offsets vs 42 ms with iota, alone (at W = 100 the row literals lose ~20 %, hence
+  ``_ROW_LITERAL_MAX_W``); the final ``sqrt`` in its own kernel (``_finish_split``) instead of fused
+  into the row loop, where it forced float32 vector width on the whole int16 chain: 55 -> 41 ms.
 * O(N^2) column passes, all slower than the fused uint8 chain (16.5 ms): ``lax.scan`` two-sweep 31 ms,
   log-step doubling ``min(g, shift(g, +-2^k) + 2^k)`` 70 ms (uint8) / 111 ms, ``lax.cummax``/``cummin``
   of the last/next occupied index 132 ms -- each step is a separate kernel over the whole batch, and pads
   / slices / scans are slow on XLA:CPU.
-* batch-innermost layout ((H, W, B)): 0.05-0.2x; per-map transposes to run both passes in "row form":
+* (these two measured before the allocation fix below) batch-innermost layout ((H, W, B)): 0.05-0.2x;
+  per-map transposes to run both passes in "row form":
   0.6-0.8x at N = 50/100; chunking the batch with ``lax.map`` so a chunk stays in cache: no gain.
 * banded passes (|i - i'|, |j - j'| <= 8, exactness certificate ``D^2 < 9^2``) without any fallback:
-  ~1.9x, but the certificate fails on the workload that matters: on the LDM bench scenes 73 % of the
+  ~1.9x (before the allocation fix), but the certificate fails on the workload that matters: on the LDM bench scenes 73 % of the
   target-capsule cells and 22 % of the other-persons cells are farther than 8 cells, no target-channel
-  map and < 1 % of others-channel maps are fully certified even at W = 12 (5 % / 47 % with the
+  map and < 1 % of others-channel maps are fully certified even at W = 12 (0 % / 47 % with the
   "cross" certificate ``min(row band, column band) <= 2 (W+1)^2``).  A fallback therefore runs the full
   pass for most maps (under ``vmap`` a per-map ``cond`` is a ``select`` computing both branches), and
   compacting the nonempty columns of a capsule map only shortens its row pass to ~26-30 of 50 terms
