@@ -2,8 +2,11 @@
 
 ``BraxAttendEnv(env, params)`` wraps one :class:`attend_jax.env.AttendEnv` with fixed params.  Its ``step``
 is our env's step, auto-reset included: the returned state already holds a *fresh* episode when one ended,
-``done`` is ``terminated | truncated`` and ``info["truncation"]`` marks time limits, which brax's trainers
-use to bootstrap.  The PRNG key travels in ``info["rng"]``.
+``done`` is ``terminated`` only and ``info["truncation"]`` marks time limits: brax's ``EpisodeWrapper`` sets
+``done = 1, truncation = 1 - done`` when its step count reaches ``episode_length``, so with
+``episode_length`` equal to the env's time limit in steps (``BraxAttendEnv.episode_length``, the default of
+:func:`wrap_for_brax_training`) brax sees exactly our terminated/truncated split and bootstraps time limits.
+The PRNG key travels in ``info["rng"]``.
 
 brax's :class:`~brax.envs.wrappers.training.AutoResetWrapper` would overwrite that fresh episode with the
 first one it cached at ``reset`` (the same scenario forever), so :func:`wrap_for_brax_training` stacks
@@ -41,6 +44,12 @@ class BraxAttendEnv(Env):
         return int(jnp.prod(jnp.array(shape))) if self._flatten else shape
 
     @property
+    def episode_length(self) -> int:
+        """The env's time limit in steps (use it as brax's ``episode_length``)."""
+        sp = self._params.physics.sim
+        return int(round(float(sp.time_limit_s) / float(sp.dt)))
+
+    @property
     def action_size(self) -> int:
         return self._env.action_size
 
@@ -49,6 +58,9 @@ class BraxAttendEnv(Env):
         return "attend_jax"
 
     def reset(self, rng: jax.Array) -> State:
+        # brax passes raw uint32 keys (shape (2,)); the env works with typed keys
+        if not jnp.issubdtype(rng.dtype, jax.dtypes.prng_key):
+            rng = jax.random.wrap_key_data(rng)
         k_reset, k_next = jax.random.split(rng)
         obs, st = self._env.reset(k_reset, self._params)
         zero = jnp.float32(0.0)
@@ -67,7 +79,7 @@ class BraxAttendEnv(Env):
         new_info.update(rng=k_next, truncation=truncated.astype(f),
                         final_observation=self._obs(info["final_observation"]))
         return state.replace(pipeline_state=st, obs=self._obs(obs), reward=reward,
-                             done=(terminated | truncated).astype(f), metrics=metrics, info=new_info)
+                             done=terminated.astype(f), metrics=metrics, info=new_info)
 
 
 class FreshResetWrapper(Wrapper):
@@ -85,11 +97,18 @@ class FreshResetWrapper(Wrapper):
         return self.env.step(state, action)
 
 
-def wrap_for_brax_training(env: Env, episode_length: int = 1000, action_repeat: int = 1,
+def wrap_for_brax_training(env: Env, episode_length: int | None = None, action_repeat: int = 1,
                            randomization_fn: Any = None) -> Wrapper:
-    """brax's training wrappers with our fresh auto-reset (same signature as brax's ``training.wrap``)."""
+    """brax's training wrappers with our fresh auto-reset (same signature as brax's ``training.wrap``).
+    ``episode_length`` defaults to the env's time limit in steps; it must not differ from it, or brax would
+    end episodes that our env continues."""
     if randomization_fn is not None:
         raise ValueError("randomization_fn: not supported by the attendant env (randomise EnvParams instead)")
+    own = getattr(env, "episode_length", None)
+    if episode_length is None:
+        episode_length = own
+    elif own is not None and episode_length != own:
+        raise ValueError(f"episode_length: {episode_length} steps differs from the env's time limit ({own} steps)")
     env = brax_training.EpisodeWrapper(env, episode_length, action_repeat)
     env = brax_training.VmapWrapper(env)
     return FreshResetWrapper(env)

@@ -103,7 +103,7 @@ def spawn_crowd(key: jax.Array, world: WorldArrays, discs: jax.Array, avoid: jax
     mode = jnp.where(talking, MODE_TALK, jnp.where(standing, MODE_STAND, MODE_WALK))
 
     # positions: per slot candidates of each kind
-    cand_keys = jax.random.split(k_pos, p_total * N_CANDIDATES * 2).reshape(p_total, N_CANDIDATES, 2)
+    cand_keys = jax.random.split(k_pos, (p_total, N_CANDIDATES, 2))
     route_p, route_r, route_nxt, route_dir = jax.vmap(jax.vmap(lambda k: _route_point(k, world)))(
         cand_keys[:, :, 0])
     area_p = jax.vmap(jax.vmap(lambda k: _area_point(k, world, jnp.float32(0.3))))(cand_keys[:, :, 1])
