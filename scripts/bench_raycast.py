@@ -1,15 +1,20 @@
-"""Benchmark the LIDAR raycaster: batched env-raycasts per second on this machine.
+"""Benchmark the LIDAR raycaster: batched env-raycasts per second, new vs old in one run.
 
-Scene: an indoor hall of 40 wall segments (outer walls and partitions), 20 static discs (pillars, chairs) and
+Two scenes.  ``env``: the training env's real scene, exactly as ``attend_jax.sim.sense`` calls the raycaster:
+``configs/walk.yaml``'s world (walls padded to the config's slots, world discs + chairs, then the person discs
+of r = 0.25 m, inactive ones masked) at the states of ``attend_jax.sim.reset_physics``, walls shared by the
+batch (``in_axes=None``).  ``hall``: an indoor hall of 40 wall segments (outer walls and partitions), 20 static discs (pillars, chairs) and
 12 person discs (r = 0.25 m) scattered around each env's robot; 720 beams, ranges [0.05, 20] m.  Every env has
 its own pose and people.  Prints JSON with ``--json``::
 
-    {"raycasts_per_s": {"1024": x, "4096": x}, "compile_s": x, "reference_raycasts_per_s": x, ...}
+    {"env": {"4096": {"new": x, "old": x, "ratio": x}, ...}, "hall": {...}, "compile_s": {...}, ...}
 
-``raycasts_per_s`` is the steady state of ``jax.jit(jax.vmap(raycast))`` (compile excluded, each call
-blocked on); ``compile_s`` is the first call at the largest batch; ``reference_raycasts_per_s`` is the
-float64 brute-force numpy oracle, one env at a time.  ``dense_raycasts_per_s`` is the same JAX scan without
-culling, and ``overflow_fraction`` the share of envs whose culled scan needed the exact fallback.
+Per scene and batch size the steady-state env-raycasts/s of ``jax.jit(jax.vmap(f))`` for ``new`` =
+:func:`attend_jax.lidar.raycast` and ``old`` = ``lidar._raycast_sectors`` (the previous sector-culled scan),
+compile excluded and every call blocked on.  The machine is shared, so the two are timed in interleaved
+rounds and each reports its fastest round; ``ratio`` = new / old.  ``max_abs_diff_m`` compares new and old on
+the env scene.  ``overflow_fraction`` is the share of hall scans that made the old scan take its fallback;
+``reference_raycasts_per_s`` is the float64 brute-force numpy oracle, one env at a time.
 """
 
 from __future__ import annotations
@@ -62,54 +67,102 @@ def batch(rng: np.random.Generator, b: int, walls: np.ndarray, static: np.ndarra
             jnp.asarray(discs, jnp.float32))
 
 
-def _time(fn, args, reps: int) -> float:
-    jax.block_until_ready(fn(*args))
+def env_scene(b: int, seed: int = 0):
+    """(fn -> jitted batched scan, args) for the training env's scene at ``b`` reset states."""
+    from attend_jax.config import load_config
+    from attend_jax.env import make_env
+    from attend_jax.sim import reset_physics
+
+    env, params = make_env(load_config("configs/walk.yaml"))
+    p, s = params.physics, env.static
+    w = p.world
+    keys = jax.random.split(jax.random.key(seed), b)
+    st = jax.jit(jax.vmap(lambda k: reset_physics(k, p, s)[0]))(keys)
+    rad = jnp.full(st.people.pos.shape[:-1] + (1,), p.sim.person_radius)
+    discs = jnp.concatenate([st.discs, jnp.concatenate([st.people.pos, rad], -1)], 1)
+    mask = jnp.concatenate([jnp.broadcast_to(w.disc_mask, st.discs.shape[:2]), st.people.active], 1)
+    n_beams, r_max, r_min = s.n_beams, p.sim.lidar_max_range, p.sim.lidar_min_range
+
+    def make(fn):
+        return jax.jit(jax.vmap(lambda pose, d, dm, ww, wm: fn(pose, ww, d, n_beams, r_max, wall_mask=wm,
+                                                                disc_mask=dm, min_range=r_min),
+                                in_axes=(0, 0, 0, None, None)))
+
+    info = {"n_beams": n_beams, "wall_slots": int(w.walls.shape[0]), "walls_real": int(w.wall_mask.sum()),
+            "disc_slots": int(discs.shape[1]), "discs_real_mean": float(mask.sum(1).mean())}
+    return make, (st.robot.pose, discs, mask, w.walls, w.wall_mask), info
+
+
+def _interleaved(fns: dict, args: tuple, rounds: int, reps: int) -> dict:
+    """Fastest-round seconds per call of each fn, the fns timed in turn in every round."""
+    for f in fns.values():
+        jax.block_until_ready(f(*args))
+    best = {k: float("inf") for k in fns}
+    for _ in range(rounds):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                out = f(*args)
+            jax.block_until_ready(out)
+            best[k] = min(best[k], (time.perf_counter() - t0) / reps)
+    return best
+
+
+def _compile_s(f, args) -> float:
     t0 = time.perf_counter()
-    for _ in range(reps):
-        out = fn(*args)
-    jax.block_until_ready(out)
-    return (time.perf_counter() - t0) / reps
+    jax.block_until_ready(f(*args))
+    return time.perf_counter() - t0
 
 
-def run(batches=(1024, 4096), reps: int = 10, ref_scans: int = 20, seed: int = 0) -> dict:
+def run(batches=(1024, 4096), rounds: int = 5, reps: int = 2, ref_scans: int = 10, seed: int = 0) -> dict:
+    out: dict = {"env": {}, "hall": {}, "compile_s": {}}
+    impls = {"new": lidar.raycast, "old": lidar._raycast_sectors}
+    big = max(batches)
+
+    make, args, info = env_scene(big, seed)
+    fns = {k: make(f) for k, f in impls.items()}
+    out["compile_s"]["env"] = {k: _compile_s(f, args) for k, f in fns.items()}
+    r_new, r_old = fns["new"](*args), fns["old"](*args)
+    out["env_max_abs_diff_m"] = float(jnp.max(jnp.abs(r_new[0] - r_old[0])))
+    out["env_hit_agreement"] = float(jnp.mean(r_new[1] == r_old[1]))
+    for b in batches:
+        sub = tuple(a[:b] for a in args[:3]) + args[3:]
+        t = _interleaved(fns, sub, rounds, reps)
+        out["env"][str(b)] = {k: b / v for k, v in t.items()} | {"ratio": t["old"] / t["new"]}
+
     rng = np.random.default_rng(seed)
     walls, static = hall_scene(rng)
-
-    def one(fn):
-        return jax.jit(jax.vmap(lambda p, w, d: fn(p, w, d, N_BEAMS, MAX_RANGE, min_range=MIN_RANGE)))
-
-    culled, dense = one(lidar.raycast), one(lidar.raycast_dense)
-    out: dict = {"raycasts_per_s": {}, "dense_raycasts_per_s": {}}
-    big = max(batches)
-    args = batch(rng, big, walls, static)
-    t0 = time.perf_counter()
-    jax.block_until_ready(culled(*args))
-    out["compile_s"] = time.perf_counter() - t0
+    hall = batch(rng, big, walls, static)
+    hfns = {k: jax.jit(jax.vmap(lambda p, w, d, f=f: f(p, w, d, N_BEAMS, MAX_RANGE, min_range=MIN_RANGE)))
+            for k, f in impls.items()}
+    out["compile_s"]["hall"] = {k: _compile_s(f, hall) for k, f in hfns.items()}
     for b in batches:
-        sub = tuple(a[:b] for a in args)
-        out["raycasts_per_s"][str(b)] = b / _time(culled, sub, reps)
-        out["dense_raycasts_per_s"][str(b)] = b / _time(dense, sub, max(2, reps // 4))
+        sub = tuple(a[:b] for a in hall)
+        t = _interleaved(hfns, sub, rounds, reps)
+        out["hall"][str(b)] = {k: b / v for k, v in t.items()} | {"ratio": t["old"] / t["new"]}
     over = jax.jit(jax.vmap(lambda p, w, d: lidar._raycast_culled(
         p, w, d, jnp.ones(w.shape[0], bool), jnp.ones(d.shape[0], bool), jnp.float32(MAX_RANGE),
-        jnp.float32(MIN_RANGE), n_beams=N_BEAMS)[2]))(*args)
+        jnp.float32(MIN_RANGE), n_beams=N_BEAMS)[2]))(*hall)
     out["overflow_fraction"] = float(jnp.mean(over))
-    p, w, d = (np.asarray(a) for a in args)
+    p, w, d = (np.asarray(a) for a in hall)
     t0 = time.perf_counter()
     for i in range(ref_scans):
         raycast_np(p[i], w[i], d[i], N_BEAMS, MAX_RANGE, MIN_RANGE)
     out["reference_raycasts_per_s"] = ref_scans / (time.perf_counter() - t0)
-    out["config"] = {"n_beams": N_BEAMS, "walls": int(walls.shape[0]), "discs": int(d.shape[1]),
-                     "sector_beams": lidar.SECTOR_BEAMS, "walls_per_sector": lidar.MAX_WALLS_PER_SECTOR,
-                     "discs_per_sector": lidar.MAX_DISCS_PER_SECTOR, "device": jax.devices()[0].device_kind}
+    out["config"] = {"env": info, "hall": {"n_beams": N_BEAMS, "walls": int(walls.shape[0]),
+                                           "discs": int(d.shape[1])},
+                     "rounds": rounds, "reps": reps, "device": jax.devices()[0].device_kind}
     return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    ap.add_argument("--reps", type=int, default=10, help="timed calls per batch size")
+    ap.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds per batch size")
+    ap.add_argument("--reps", type=int, default=2, help="calls per round")
+    ap.add_argument("--batches", type=int, nargs="+", default=[1024, 4096], help="batch sizes (envs)")
     a = ap.parse_args()
-    res = run(reps=a.reps)
+    res = run(batches=tuple(a.batches), rounds=a.rounds, reps=a.reps)
     print(json.dumps(res) if a.json else json.dumps(res, indent=2))
 
 

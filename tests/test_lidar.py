@@ -84,8 +84,10 @@ def test_random_scenes_match_oracle(cast):
         _check(r, h, pose, walls, discs, ws, ds)
 
 
-def test_vmap_matches_oracle_and_fallback_paths(monkeypatch):
-    """A vmapped batch, once with the default slots and once with 1 slot (forces the exact fallback)."""
+@pytest.mark.parametrize("fn", [lidar.raycast, lidar._raycast_sectors], ids=["fused", "sectors"])
+def test_vmap_matches_oracle_and_fallback_paths(monkeypatch, fn):
+    """A vmapped batch, once with the default slots and once with 1 slot (forces the sector scan's exact
+    fallback; the fused scan has no slots and must be unaffected)."""
     rng = np.random.default_rng(1)
     scenes = [_scene(rng) for _ in range(6)]
     padded = [_pad(w, d, rng) for _, w, d in scenes]
@@ -96,7 +98,7 @@ def test_vmap_matches_oracle_and_fallback_paths(monkeypatch):
         if slots is not None:
             monkeypatch.setattr(lidar, "MAX_WALLS_PER_SECTOR", slots)
             monkeypatch.setattr(lidar, "MAX_DISCS_PER_SECTOR", slots)
-        f = jax.jit(jax.vmap(lambda p, w, d, a, b: lidar.raycast(p, w, d, N_BEAMS, MAX_RANGE, a, b, MIN_RANGE)))
+        f = jax.jit(jax.vmap(lambda p, w, d, a, b: fn(p, w, d, N_BEAMS, MAX_RANGE, a, b, MIN_RANGE)))
         r, h = f(poses, wp, dp, wm, dm)
         for i, (pose, walls, discs) in enumerate(scenes):
             _check(r[i], h[i], pose, walls, discs, padded[i][4], padded[i][5])
@@ -156,3 +158,93 @@ def test_raycast_points():
                                       jnp.array([0, -1, 2, 3], jnp.int32), 4)
     np.testing.assert_allclose(pts, [[1, 0], [0, 2], [-3, 0], [0, -4]], atol=1e-6)
     assert list(np.asarray(valid)) == [True, False, True, True]
+
+
+def _env_like(rng: np.random.Generator, n_people: int):
+    """A 30 m x 20 m hall with a partition and corridor walls, pillars, and people 0.3-3 m around the robot
+    (touching it, overlapping each other, some beyond a wall); returns pose, walls, discs (float32-exact)."""
+    walls = np.array([[0, 0, 30, 0], [30, 0, 30, 20], [30, 20, 0, 20], [0, 20, 0, 0], [14, 0, 14, 9],
+                      [14, 11, 14, 20], [14, 8.5, 27.5, 8.5], [27.5, 8.5, 27.5, 20], [14, 11.5, 24.5, 11.5],
+                      [24.5, 11.5, 24.5, 20]], float)
+    pillars = np.array([[4, 5, 0.3], [9, 5, 0.3], [4, 15, 0.3], [9, 15, 0.3], [20, 11.1, 0.2],
+                        [8, 1.4, 0.25], [13.2, 16, 0.25]])
+    pose = np.array([rng.uniform(1.5, 12.5), rng.uniform(1.5, 18.5), rng.uniform(-np.pi, np.pi)])
+    d = rng.uniform(0.3 + 0.25, 3.0, n_people)
+    a = rng.uniform(-np.pi, np.pi, n_people)
+    people = np.stack([pose[0] + d * np.cos(a), pose[1] + d * np.sin(a), np.full(n_people, 0.25)], 1)
+    f32 = lambda x: x.astype(np.float32).astype(np.float64)  # noqa: E731
+    return f32(pose), f32(walls), f32(np.concatenate([pillars, people]))
+
+
+def test_env_like_scenes_with_padding_match_oracle():
+    """The env's layout: 16 wall slots (10 real, zero padding), 12 static slots (7 real) + 12 person slots
+    (some inactive, their rows left at live-looking positions), people near the robot, vmapped with the walls
+    shared by the batch (in_axes None) as ``sim.sense`` does."""
+    rng = np.random.default_rng(5)
+    s_pad, n_static, n_people = 16, 12, 12
+    poses, dpad, dmask, scenes = [], [], [], []
+    for _ in range(8):
+        pose, walls, discs = _env_like(rng, n_people)
+        active = rng.random(n_people) < 0.7
+        static = np.zeros((n_static, 3))
+        static[:7] = discs[:7]
+        d_all = np.concatenate([static, discs[7:]])
+        m_all = np.concatenate([np.arange(n_static) < 7, active])
+        poses.append(pose), dpad.append(d_all), dmask.append(m_all)
+        scenes.append((pose, walls, d_all[m_all], np.flatnonzero(m_all)))
+    wp = np.zeros((s_pad, 4))
+    wp[:10] = scenes[0][1]
+    wm = np.arange(s_pad) < 10
+    f = jax.jit(jax.vmap(lambda p, d, dm: lidar.raycast(p, jnp.asarray(wp, jnp.float32), d, N_BEAMS, MAX_RANGE,
+                                                        jnp.asarray(wm), dm, MIN_RANGE)))
+    r, h = f(jnp.asarray(np.stack(poses), jnp.float32), jnp.asarray(np.stack(dpad), jnp.float32),
+             jnp.asarray(np.stack(dmask)))
+    for i, (pose, walls, discs, ds) in enumerate(scenes):
+        r_ref, h_ref = raycast_np(pose, walls, discs, N_BEAMS, MAX_RANGE, MIN_RANGE)
+        slot = np.concatenate([np.arange(10), s_pad + ds])
+        h_ref = np.where(h_ref >= 0, slot[np.maximum(h_ref, 0)], -1)
+        amb = _ambiguous(pose, walls, discs)
+        ri, hi = np.asarray(r[i]), np.asarray(h[i])
+        assert np.all(np.abs(ri - r_ref)[~amb] <= 1e-4), np.abs(ri - r_ref)[~amb].max()
+        assert np.mean(hi[~amb] == h_ref[~amb]) > 0.995
+        assert np.any((hi >= s_pad + n_static) & ~amb)  # the near people are actually seen
+
+
+@pytest.mark.parametrize("n_beams", [359, 362])
+def test_odd_beam_counts_and_many_slots(n_beams):
+    """Odd beam counts (no reversed-beam pairing) and > 32 slots of each kind (several packed-key groups),
+    against the oracle."""
+    rng = np.random.default_rng(n_beams)
+    a = rng.uniform(-8, 8, (40, 2))
+    ang = rng.uniform(0, 2 * np.pi, 40)
+    walls = np.concatenate([a, a + rng.uniform(0.3, 6, (40, 1)) * np.stack([np.cos(ang), np.sin(ang)], 1)], 1)
+    discs = np.concatenate([rng.uniform(-8, 8, (45, 2)), rng.uniform(0.1, 0.6, (45, 1))], 1)
+    pose = np.array([0.3, -0.2, 0.7])
+    walls, discs = walls.astype(np.float32).astype(np.float64), discs.astype(np.float32).astype(np.float64)
+    r, h = _jcast(jnp.asarray(pose, jnp.float32), jnp.asarray(walls, jnp.float32),
+                  jnp.asarray(discs, jnp.float32), n_beams, MAX_RANGE, min_range=MIN_RANGE)
+    r_ref, h_ref = raycast_np(pose, walls, discs, n_beams, MAX_RANGE, MIN_RANGE)
+    ang_b = pose[2] + 2 * np.pi * np.arange(n_beams) / n_beams
+    marks = np.concatenate([np.arctan2(walls[:, 1] - pose[1], walls[:, 0] - pose[0]),
+                            np.arctan2(walls[:, 3] - pose[1], walls[:, 2] - pose[0])])
+    dd = np.hypot(discs[:, 0] - pose[0], discs[:, 1] - pose[1])
+    bear = np.arctan2(discs[:, 1] - pose[1], discs[:, 0] - pose[0])
+    half = np.arcsin(np.clip(discs[:, 2] / dd, 0, 1))
+    marks = np.concatenate([marks, bear - half, bear + half])
+    amb = (np.abs((ang_b[:, None] - marks[None, :] + np.pi) % (2 * np.pi) - np.pi) < 1e-4).any(1)
+    r, h = np.asarray(r), np.asarray(h)
+    if np.any(dd < discs[:, 2]):  # sensor inside a disc: the whole scan is min_range
+        np.testing.assert_array_equal(h, h_ref)
+    assert np.all(np.abs(r - r_ref)[~amb] <= 1e-4), np.abs(r - r_ref)[~amb].max()
+    assert np.mean(h[~amb] == h_ref[~amb]) > 0.99
+    assert np.any(h[~amb] >= 32) and np.any((h[~amb] >= 40 + 32))  # second groups actually win beams
+
+
+def test_reversed_beam_pairs_hand_case():
+    """4 beams, one wall and one disc behind the sensor and in front: each beam of a reversed pair gets its own
+    primitive (the pairing must not leak a hit into the opposite beam)."""
+    walls = np.array([[3.0, -1.0, 3.0, 1.0]])  # ahead (beam 0) only
+    discs = np.array([[-2.0, 0.0, 0.5], [0.0, -4.0, 0.5]])  # behind (beam 2), right (beam 3)
+    r, h = _jcast(jnp.zeros(3), walls, discs, 4, 10.0)
+    np.testing.assert_allclose(r, [3.0, 10.0, 1.5, 3.5], atol=1e-5)
+    assert list(np.asarray(h)) == [0, -1, 1, 2]
