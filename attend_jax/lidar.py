@@ -1,4 +1,4 @@
-"""Analytic 2-D LIDAR: exact ray casting against wall segments and discs, culled per angular sector.
+"""Analytic 2-D LIDAR: exact ray casting against wall segments and discs, as a few fused XLA loops.
 
 Conventions
 -----------
@@ -11,44 +11,65 @@ Conventions
 * Grazing: a ray passing within :data:`GRAZE_TOL_M` (10 um) of a disc's rim hits it at the tangent point.
 * Sensor inside a disc (distance to its centre < r): every beam reports ``min_range`` and that disc (the
   lowest such index).  The robot is in collision then anyway; a defined answer keeps the scan NaN-free.
-* Accuracy: float32 throughout; ranges agree with the float64 brute force (:func:`attend_jax.reference.raycast_np`)
-  to ~1e-5 m at 20 m (the winning primitive is found with its slot number packed into the low
-  ``ceil(log2 K)`` mantissa bits, relative error <= 2**-20).  A beam passing within ~1e-6 rad of a segment
-  endpoint or a disc tangent may round to either side.
+* Ties: among primitives at the same range (to the key resolution below) the lowest slot wins, and a wall
+  wins over a disc, as in :func:`attend_jax.reference.raycast_np`.
+* Accuracy: float32 throughout.  The winner of each beam is found with its slot packed into the low
+  ``ceil(log2 K)`` mantissa bits (K <= :data:`MAX_GROUP_SLOTS` slots per group) and the range is read back as
+  the middle of that truncation bucket: relative error <= 2**-(24 - ceil(log2 K)), i.e. <= 2**-19
+  (3.8e-5 m at 20 m) for up to 32 slots.  A beam passing within ~1e-6 rad of a segment endpoint or a disc
+  tangent may round to either side; a sensor within ~1e-6 m of a disc's rim may miss that disc.
 
-How it is fast (the culling)
-----------------------------
-Brute force tests every beam against every primitive: 720 x ~70 pairs per scan, ~15k scans/s at B = 4096 on
-2 cores in a first prototype.  Here:
+How it is fast
+--------------
+:func:`raycast` (``_raycast_fused``) tests every beam against every slot, but as a handful of fused loops:
 
-1. **Robot frame, inverse ranges.**  Primitives are moved into the sensor frame once, so beam directions are
-   compile-time constants.  A wall is oriented counter-clockwise as seen from the sensor; its inverse range
-   along a direction ``(c, s)`` is ``(e_y c - e_x s) / cross(a, b)`` (``e = b - a``): two multiply-adds and no
-   division per pair, and the nearest wall is the *largest* inverse range.
-2. **Angular intervals in beam units.**  Each primitive covers an interval of beam indices (a wall: its
-   endpoints' bearings; a disc: centre bearing +- asin((r + tol)/d)).  Whether a beam is covered is two
-   comparisons against a per-sector offset.
-3. **Sectors, nearest first.**  The beams are grouped into sectors of :data:`SECTOR_BEAMS` beams.  Per
-   (sector, primitive) an overlap test and a lower bound on the range the primitive can give in the sector
-   (a wall: its line's nearest point over the sector, or the segment's distance from the sensor if larger;
-   a disc: ``d - r``).  Primitives farther than ``max_range`` are dropped outright.
-4. **Fixed-size candidate lists.**  Per sector the :data:`MAX_WALLS_PER_SECTOR` walls and
-   :data:`MAX_DISCS_PER_SECTOR` discs with the smallest lower bounds are picked (value and index packed in
-   one int32 key, so each pick is one max-reduction); only those are intersected with the sector's beams,
-   so the per-scan work is ``n_beams x (Kw + Kd)`` pairs instead of ``n_beams x (S + C)``.  The result is
-   exact when the next left-out candidate's lower bound is beyond the farthest range found in the sector
-   (then it, and everything behind it, is occluded).
-5. **Exact fallback.**  A scan in which that check fails for some sector is recomputed by dense brute
-   force, so the result is always exact.  Unbatched this is a ``lax.cond``.  Under ``jax.vmap`` a
-   ``custom_vmap`` rule keeps the condition unbatched: the few overflowing envs (up to 1/32 of the batch) are
-   gathered and brute-forced alone; only if more overflow is the whole batch brute-forced.  Nested vmaps stay
-   correct but the inner condition becomes a select (both paths computed).
+1. **Robot frame, per-primitive constants.**  Primitives are moved into the sensor frame once per scan, so
+   beam directions are compile-time cos/sin tables and the per-(beam, primitive) work is multiply-adds, one
+   ``sqrt`` per disc pair and no division or transcendental.  A wall is oriented counter-clockwise as seen
+   from the sensor; with ``t1 = cross(a, d)``, ``t2 = cross(d, b)`` it covers beam ``d`` iff both are >= 0, and
+   its inverse range there is ``(t1 + t2) / cross(a, b)``.  Masked slots get constants that never hit.
+2. **Packed keys, one reduction per kind.**  For each (beam, slot) a single int key is built: a wall's
+   inverse range (positive float bits order as ints; max wins) or a disc's range as uint32 (misses and discs
+   behind the sensor are -1.0, which as uint32 sorts above every hit; min wins), with the slot in the low
+   bits.  Range and index then come out of one single-operand reduction, which XLA:CPU fuses with all the
+   elementwise work into one loop that never materialises the (beam, slot) array.
+3. **Reversed beams share everything.**  For even ``n_beams``, beam ``k + n/2`` is beam ``k`` reversed: the
+   wall crossings and inverse range flip sign, a disc's ``m`` flips sign and ``q^2`` (hence the ``sqrt``)
+   is the same.  One variadic reduction over half the beams yields both keys, halving the arithmetic.
 
-Measured with ``scripts/bench_raycast.py`` (indoor hall, 40 walls, 32 discs, 720 beams, 2 shared CPU cores)
-the culled scan is 5-7x faster than the dense one and needs the fallback in ~0.02 % of scans.  Slots (8, 6)
-with 16-beam sectors were chosen by that benchmark: (3, 3) overflowed in 55 % of scans, (5, 4) in 13 %,
-12-beam sectors with (6, 4) in 1.5 %; an earlier variant that bounded candidates by a fully covering wall
-(and compacted them with a cumsum, slow on XLA:CPU) overflowed in 16 %.
+Measured (``python scripts/bench_raycast.py --json``, 2 shared CPU cores, load ~7; the env scene is
+``configs/walk.yaml``'s world at ``reset_physics`` states: 16 wall slots with 10 real, 12 + 12 disc slots with
+~15 real, 720 beams; old = the sector scan below, timed in the same run, interleaved):
+
+=====================  ============  ============  ========
+scene, batch           new scans/s   old scans/s   new/old
+=====================  ============  ============  ========
+env, B = 1024          159k          35k           4.5x
+env, B = 4096          46k - 64k     10k - 12k     3.8x - 6.5x (four runs, loaded machine)
+hall (40 w, 32 d) 4096 22k           6.7k          3.3x
+=====================  ============  ============  ========
+
+Alternatives measured on the env scene at B = 4096 (scans/s, same machine, ratios within one run):
+
+* **Sector culling** (``_raycast_sectors``, the previous implementation, kept for the benchmark): beams in
+  16-beam sectors, each sector's 8 nearest walls and 6 nearest discs picked by packed-key max-reductions,
+  gathered and intersected, exact via a brute-force fallback under ``custom_vmap``.  10k - 17k: the picks,
+  ``take``/``take_along_axis`` gathers under vmap and many small fusions over (B, sectors, slots) cost more
+  than they save at S = 16, C = 24.
+* **Dense with a (beam, slot) array and argmin/argmax** (``raycast_dense``): ~2-3k; variadic argmin
+  reductions and materialised (B, 720, P) arrays.
+* **Dense as an unrolled chain of elementwise running minima**: 8k - 12k.  XLA:CPU fuses each slot's work into
+  both consumers (range and index), refuses to duplicate the ``sqrt`` and so materialises one (B, 720) array
+  per disc.  ``lax.optimization_barrier`` does not help (XLA:CPU removes it before fusion).
+* **Packed-key single reductions without the reversed-beam pairing**: 40k - 90k vs 10k - 17k old (~4.5x);
+  the pairing added ~1.45x in the same runs.  Pairing with two separate reductions instead of one variadic
+  one: 24k (the shared ``sqrt`` gets materialised).  Rotating the primitives through a reduction (to keep
+  ``sin``/``cos`` of the yaw out of the per-pair loop): 2x slower; LLVM hoists them anyway.  Splitting the
+  batch into chunks of 64-1024 envs with ``lax.map``: 10-20 % slower.
+* **Painting discs onto beams** (a fixed window of beams per disc, scatter-min into the scan): the
+  ``.at[].min`` scatter of 24 discs x 32 beams alone costs 19.5 ms per 4096 scans (16 beams: 11 ms), a third
+  of the whole fused scan, and a 32-beam window covers a person (r = 0.25 m) only beyond 1.8 m, so the
+  close people an attendant robot sees would need the fallback most of the time; not pursued.
 """
 
 from __future__ import annotations
@@ -62,7 +83,7 @@ import numpy as np
 
 #: m, a ray passing at most this far outside a disc still hits it (tangent rays count as hits)
 GRAZE_TOL_M = 1.0e-5
-#: beams per culling sector (static).  16 beams = 8 deg at 720 beams.
+#: (the previous sector scan, ``_raycast_sectors``, only) beams per culling sector (static); 16 = 8 deg at 720
 SECTOR_BEAMS = 16
 #: candidate wall slots per sector (static); more candidates trigger the exact fallback
 MAX_WALLS_PER_SECTOR = 8
@@ -210,7 +231,9 @@ def _select_nearest(inv_lb: jax.Array, cand: jax.Array, k: int) -> tuple[jax.Arr
 
 
 def _raycast_culled(pose, walls, discs, wall_mask, disc_mask, max_range, min_range, *, n_beams):
-    """The sector-culled scan.  Returns (ranges, hit, overflow): overflow means the result may be wrong."""
+    """The previous sector-culled scan (see ``_raycast_sectors``): every sector's :data:`MAX_WALLS_PER_SECTOR`
+    nearest walls and :data:`MAX_DISCS_PER_SECTOR` nearest discs (lower bounds from the angular intervals of
+    ``_prepare``) are intersected with its :data:`SECTOR_BEAMS` beams.  Returns (ranges, hit, overflow): overflow means the result may be wrong."""
     m_sec = min(SECTOR_BEAMS, n_beams)
     n_sec = -(-n_beams // m_sec)
     kw = max(1, min(MAX_WALLS_PER_SECTOR, walls.shape[0]))

@@ -237,7 +237,7 @@ def test_odd_beam_counts_and_many_slots(n_beams):
         np.testing.assert_array_equal(h, h_ref)
     assert np.all(np.abs(r - r_ref)[~amb] <= 1e-4), np.abs(r - r_ref)[~amb].max()
     assert np.mean(h[~amb] == h_ref[~amb]) > 0.99
-    assert np.any(h[~amb] >= 32) and np.any((h[~amb] >= 40 + 32))  # second groups actually win beams
+    assert np.any(h[~amb] >= 32) and np.any(h[~amb] >= 40 + 32)  # second groups actually win beams
 
 
 def test_reversed_beam_pairs_hand_case():
