@@ -312,11 +312,35 @@ def local_maps(
       (3, N, N) bool: obstacles, target capsule, union of the others' capsules (module docstring).
     """
     obstacles = rasterise_points(hit_xy, hit_valid, resolution, window_m)
-    pos = jnp.concatenate([target_pos[None], others_pos], axis=0)
-    vel = jnp.concatenate([target_vel[None], others_vel], axis=0)
-    valid = jnp.concatenate([jnp.reshape(target_valid, (1,)), others_valid], axis=0)
-    caps = rasterise_capsules(pos, vel, valid, resolution, window_m, t_pred_s, person_radius)
-    return jnp.stack([obstacles, caps[0], jnp.any(caps[1:], axis=0)])
+    target = rasterise_capsules(target_pos[None], target_vel[None], jnp.reshape(target_valid, (1,)), resolution,
+                                window_m, t_pred_s, person_radius)[0]
+    others = capsule_union(others_pos, others_vel, others_valid, resolution, window_m, t_pred_s, person_radius)
+    return jnp.stack([obstacles, target, others])
+
+
+def capsule_union(
+    pos: jax.Array, vel: jax.Array, valid: jax.Array, resolution: int, window_m: float, t_pred_s: float, radius: float
+) -> jax.Array:
+    """``jnp.any(rasterise_capsules(...), axis=0)``: the union of K capsules, (N, N) bool.
+
+    Same test per cell and capsule, but as one running minimum of squared distances over the K capsules
+    (a Python loop over the static K): XLA fuses it into a single pass over the cells instead of
+    materialising K maps and reducing them, which measured ~2x cheaper for K = 11 at N = 50."""
+    cx, cy = cell_centres(resolution, window_m)  # (N, 1), (1, N)
+    r2 = jnp.float32(radius) ** 2
+    best = jnp.full((resolution, resolution), jnp.inf, jnp.float32)
+    for k in range(pos.shape[0]):
+        a = pos[k].astype(jnp.float32)
+        sv = (vel[k] * t_pred_s).astype(jnp.float32)
+        ss = jnp.sum(sv * sv)
+        dx = cx - a[0]
+        dy = cy - a[1]
+        t = (dx * sv[0] + dy * sv[1]) / jnp.maximum(ss, 1e-12)
+        t = jnp.where(ss > 0.0, jnp.clip(t, 0.0, 1.0), 0.0)
+        ex = dx - t * sv[0]
+        ey = dy - t * sv[1]
+        best = jnp.minimum(best, jnp.where(valid[k], ex * ex + ey * ey, jnp.inf))
+    return best <= r2
 
 
 def ldm(maps: jax.Array) -> jax.Array:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from attend_jax import maps
 from attend_jax.maps import _edt_separable_full, _pass_dtypes, distance_transform, ldm, local_maps, rasterise_capsules
 
 RES = [25, 38, 50, 75, 100]
@@ -168,3 +169,17 @@ def test_ldm_values():
     np.testing.assert_allclose(out[0], ndimage.distance_transform_edt(~maps[0]) / 50, atol=1e-6)
     np.testing.assert_allclose(out[1:], math.sqrt(2.0), atol=1e-6)
     assert out.min() >= 0 and out.max() <= math.sqrt(2) + 1e-6
+
+
+def test_capsule_union_matches_per_capsule_maps() -> None:
+    """The fused union equals the union of the per-capsule maps (up to float rounding on a rim cell)."""
+    key = jax.random.key(42)
+    kp, kv, km = jax.random.split(key, 3)
+    pos = jax.random.uniform(kp, (64, 11, 2), minval=-2.0, maxval=2.0)
+    vel = jax.random.normal(kv, (64, 11, 2))
+    valid = jax.random.bernoulli(km, 0.7, (64, 11))
+    ref = jax.vmap(lambda p, v, m: jnp.any(maps.rasterise_capsules(p, v, m, 50, 2.5, 1.0, 0.25), axis=0))(
+        pos, vel, valid)
+    got = jax.vmap(lambda p, v, m: maps.capsule_union(p, v, m, 50, 2.5, 1.0, 0.25))(pos, vel, valid)
+    assert int(jnp.sum(ref != got)) <= 2  # of 160,000 cells
+    assert int(jnp.sum(ref)) > 1000
