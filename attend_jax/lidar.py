@@ -45,9 +45,12 @@ Measured (``python scripts/bench_raycast.py --json``, 2 shared CPU cores, load ~
 scene, batch           new scans/s   old scans/s   new/old
 =====================  ============  ============  ========
 env, B = 1024          159k          35k           4.5x
-env, B = 4096          46k - 64k     10k - 12k     3.8x - 6.5x (four runs, loaded machine)
-hall (40 w, 32 d) 4096 22k           6.7k          3.3x
+env, B = 4096          46k / 90k     12k / 24k     3.8x / 3.8x (two runs, load 7 / 6)
+hall (40 w, 32 d) 4096 22k / 42k     6.7k / 13k    3.3x / 3.1x
 =====================  ============  ============  ========
+
+Standalone interleaved timings of the same two functions on the env scene at B = 4096 (``/tmp`` scripts,
+6 rounds) gave 4.5x - 6.6x; absolute numbers swing 2x with the machine's load, ratios less.
 
 Alternatives measured on the env scene at B = 4096 (scans/s, same machine, ratios within one run):
 
