@@ -59,8 +59,8 @@ from flax import struct
 from attend_jax.agents.ddpg.evaluate import OUTCOMES, episode_step_limit, summarise
 from attend_jax.config import Config, ConfigError, load_config
 from attend_jax.env import AttendEnv, EnvParams, make_env, resolve_path
-from attend_jax.robot import wrap_angle
 from attend_jax.rewards import body_frame_position
+from attend_jax.robot import wrap_angle
 from attend_jax.types import EnvState
 from attend_jax.user_state import UserState
 
@@ -87,6 +87,9 @@ class MetricParams:
     sit_theta_rad: float = math.pi / 4  # rad, sitting lobes at +-45 deg from the target's front
     talk_theta_rad: float = math.pi / 2  # rad, talking lobes at +-90 deg
     angle_tol_rad: float = math.radians(30.0)  # rad, sit/talk zone: within this of a lobe angle
+
+
+DEFAULT_METRICS = MetricParams()
 
 
 def in_preferred_zone(user_state: jax.Array, robot_xy: jax.Array, target_pos: jax.Array,
@@ -136,7 +139,7 @@ def _per_case_init(k: int, n_others: int, terms: tuple[str, ...]) -> dict[str, A
 
 
 def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, keys: jax.Array, obs: jax.Array,
-                 states: EnvState, max_steps: int, mp: MetricParams = MetricParams(), chunk: int = 50
+                 states: EnvState, max_steps: int, mp: MetricParams = DEFAULT_METRICS, chunk: int = 50
                  ) -> dict[str, Any]:
     """Run one masked episode per case from given reset ``states`` (leading axis K) and observations.
 
@@ -387,7 +390,7 @@ class Protocol:
     a test can run the same program on hand-made reset states."""
 
     def __init__(self, policy: str, cfg: Config, world: str | None = None, max_steps: int | None = None,
-                 chunk: int = 50, mp: MetricParams = MetricParams()) -> None:
+                 chunk: int = 50, mp: MetricParams = DEFAULT_METRICS) -> None:
         self.policy, self.cfg, self.mp = policy, cfg, mp
         self.world_path = str(world or cfg.env.test_world)
         self.env, self.params = make_env(cfg, world=self.world_path)
@@ -438,7 +441,7 @@ _PROTOCOLS: dict[tuple, Protocol] = {}
 
 
 def get_protocol(policy: str, cfg: Config, world: str | None = None, max_steps: int | None = None,
-                 chunk: int = 50, mp: MetricParams = MetricParams()) -> Protocol:
+                 chunk: int = 50, mp: MetricParams = DEFAULT_METRICS) -> Protocol:
     """The :class:`Protocol` for these arguments, built once per process."""
     key = (policy, cfg, str(world or cfg.env.test_world), max_steps, int(chunk), mp)
     if key not in _PROTOCOLS:
@@ -447,7 +450,7 @@ def get_protocol(policy: str, cfg: Config, world: str | None = None, max_steps: 
 
 
 def evaluate(policy: str, cfg: Config, world: str | None = None, trials: int = 500,
-             max_steps: int | None = None, chunk: int = 50, mp: MetricParams = MetricParams()
+             max_steps: int | None = None, chunk: int = 50, mp: MetricParams = DEFAULT_METRICS
              ) -> tuple[dict[str, Any], dict[str, float]]:
     """Run the protocol on cases 0..trials-1: ``policy`` is a name in :data:`BASELINES` or an
     exported-policy directory; ``world`` defaults to ``cfg.env.test_world`` (env2).  ``max_steps`` (default:

@@ -181,8 +181,9 @@ def test_robot_placed_on_a_person_collides_at_once(proto):
 
 
 def _oracle(proto: Protocol, case: int) -> dict:
-    """Host loop over the env's own jitted step (with its auto-reset) and numpy metrics on its states."""
-    env, params, mp = proto.env, proto.params, proto.mp
+    """Host loop over the env's jitted step core (one env, no vmap, no scan) and numpy metrics on its states
+    with the constants written out: radii 0.30 / 0.25 m, personal space 0.45 m, dt 0.1 s, lobes (-0.2, +-0.7)."""
+    env, params = proto.env, proto.params
     from attend_jax.rollout import make_policy
 
     act = make_policy("geometric", env, params)
