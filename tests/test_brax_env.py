@@ -16,8 +16,9 @@ from attend_jax.env import make_env
 
 @functools.lru_cache(maxsize=None)
 def _adapter() -> BraxAttendEnv:
-    cfg = load_config("configs/walk.yaml", ["obs.kind=lid", "env.time_limit_s=0.3", "env.lost_after_s=5.0",
-                                          "env.crowd_min=0", "env.crowd_max=0"])  # no early collisions
+    cfg = load_config("configs/base.yaml", ["env.user_state=walk", "obs.kind=lid", "env.time_limit_s=0.3",
+                                           "env.lost_after_s=5.0", "env.crowd_min=0",
+                                           "env.crowd_max=0"])  # no early collisions
     env, params = make_env(cfg)
     return BraxAttendEnv(env, params)
 

@@ -22,6 +22,19 @@ def _env(scenario: str = "walk", kind: str = "lid", extra: tuple[str, ...] = ())
     return make_env(cfg) + (cfg,)
 
 
+def _with_sim(params, **changes):
+    """The same env with changed traced sim params (no recompilation: they are traced floats)."""
+    sim = params.physics.sim.replace(**{k: jnp.asarray(v, getattr(params.physics.sim, k).dtype)
+                                        for k, v in changes.items()})
+    return params.replace(physics=params.physics.replace(sim=sim))
+
+
+@functools.lru_cache(maxsize=None)
+def _jitted(scenario: str = "walk", kind: str = "lid"):
+    env, _, _ = _env(scenario, kind)
+    return jax.jit(env.reset), jax.jit(env.step)
+
+
 @functools.lru_cache(maxsize=None)
 def _phys_rollout(scenario: str, n_envs: int, n_steps: int, seed: int = 0):
     """Physics-only rollout with the robot standing still; returns per-step (user_state, height, pos...)."""
@@ -75,9 +88,10 @@ def test_robot_starts_behind_visible_target() -> None:
 
 
 def test_time_limit_truncates_not_terminates() -> None:
-    env, params, _ = _env("walk", "lid", ("env.time_limit_s=0.5", "env.lost_after_s=5.0"))
-    obs, st = env.reset(jax.random.key(0), params)
-    step = jax.jit(env.step)
+    env, params, _ = _env("walk", "lid")
+    params = _with_sim(params, time_limit_s=0.5, lost_after_s=5.0)
+    reset, step = _jitted("walk", "lid")
+    obs, st = reset(jax.random.key(0), params)
     for i in range(5):
         obs, st, r, term, trunc, info = step(jax.random.key(10 + i), st, jnp.zeros(2), params)
         if i < 4:
@@ -87,11 +101,12 @@ def test_time_limit_truncates_not_terminates() -> None:
 
 
 def test_collision_terminates_and_autoresets_fresh() -> None:
-    env, params, _ = _env("walk", "lid", ("env.lost_after_s=100.0",))
-    obs, st = env.reset(jax.random.key(0), params)
+    env, params, _ = _env("walk", "lid")
+    params = _with_sim(params, lost_after_s=100.0)
+    reset, step = _jitted("walk", "lid")
+    obs, st = reset(jax.random.key(0), params)
     # put a wall right in front of the robot: teleport the robot next to the outer wall, facing it
     st = st.replace(robot=st.robot.replace(pose=jnp.array([0.45, 10.0, jnp.pi], jnp.float32)))
-    step = jax.jit(env.step)
     ended = False
     for i in range(20):
         obs, nxt, r, term, trunc, info = step(jax.random.key(i), st, jnp.array([1.0, 0.0]), params)
@@ -108,12 +123,10 @@ def test_collision_terminates_and_autoresets_fresh() -> None:
 
 def test_lost_after_one_second_when_target_leaves_view() -> None:
     env, params, _ = _env("walk", "lid")
-    obs, st = env.reset(jax.random.key(5), params)
+    reset, step = _jitted("walk", "lid")
+    obs, st = reset(jax.random.key(5), params)
     # move the robot far from the target (still inside the world): the target is out of the window
-    far = st.people.pos[0] + jnp.array([0.0, 0.0])
     st = st.replace(robot=st.robot.replace(pose=jnp.array([26.0, 18.0, 0.0], jnp.float32)))
-    del far
-    step = jax.jit(env.step)
     lost_at = None
     for i in range(20):
         obs, st, r, term, trunc, info = step(jax.random.key(i), st, jnp.zeros(2), params)
@@ -126,9 +139,10 @@ def test_lost_after_one_second_when_target_leaves_view() -> None:
 
 def test_same_key_same_episode_and_fresh_keys_differ() -> None:
     env, params, _ = _env("walk")
-    a = env.reset(jax.random.key(7), params)[1]
-    b = env.reset(jax.random.key(7), params)[1]
-    c = env.reset(jax.random.key(8), params)[1]
+    reset, _ = _jitted("walk", "lid")
+    a = reset(jax.random.key(7), params)[1]
+    b = reset(jax.random.key(7), params)[1]
+    c = reset(jax.random.key(8), params)[1]
     assert np.array_equal(np.asarray(a.people.pos), np.asarray(b.people.pos))
     assert not np.array_equal(np.asarray(a.people.pos), np.asarray(c.people.pos))
 
@@ -233,7 +247,8 @@ def test_config_cross_checks() -> None:
 def test_step_batch_equals_vmapped_step() -> None:
     """The compacted auto-reset gives vmap(step)'s results (to float32 rounding: XLA fuses the chunked
     resets differently), with several envs ending at different steps."""
-    env, params, _ = _env("walk", "lid", ("env.time_limit_s=0.3",))
+    env, params, _ = _env("walk", "lid")
+    params = _with_sim(params, time_limit_s=0.3)
     b = 12
     keys = jax.random.split(jax.random.key(0), b)
     _, st = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
