@@ -1,6 +1,6 @@
 """Frozen, typed configuration loaded from YAML.
 
-A config file is a mapping of sections (``env``, ``robot``, ``lidar``, ``people``, ``scenario``,
+A config file is a mapping of sections (``env``, ``sim``, ``robot``, ``lidar``, ``people``, ``scenario``,
 ``perception``, ``obs``, ``reward``, ``train``, ``eval``).  A file may start with
 ``base: other.yaml`` (a path relative to the file): the base is loaded first and the file's sections are
 merged over it key by key, so the per-state configs are small diffs of ``configs/base.yaml``.
@@ -56,6 +56,11 @@ class EnvConfig:
     max_walls: int = 16  # static: padded wall-segment slots (worlds with fewer are masked; raycast cost grows with it)
     max_discs: int = 12  # static: padded static-disc slots (pillars + chair bodies)
     max_route_points: int = 16  # static: padded waypoints per route
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    backend: Literal["kinematic", "mjx"] = "kinematic"  # static: robot physics + LIDAR backend (mjx = MuJoCo MJX)
 
 
 @dataclass(frozen=True)
@@ -167,6 +172,7 @@ class EvalConfig:
 @dataclass(frozen=True)
 class Config:
     env: EnvConfig = field(default_factory=EnvConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     lidar: LidarConfig = field(default_factory=LidarConfig)
     people: PeopleConfig = field(default_factory=PeopleConfig)
