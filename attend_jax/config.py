@@ -51,6 +51,7 @@ class EnvConfig:
     crowd_min: int = 4  # fewest other people spawned per episode
     crowd_max: int = 11  # most other people spawned per episode (<= max_people - 1)
     obstacle_jitter_m: float = 0.05  # m, uniform jitter of static disc and chair positions at reset
+    designated_route: bool = False  # walk/stand: the target takes the world's designated route (evaluation)
     robot_start_behind_m: float = 1.0  # m, robot starts this far behind the target along its heading
     robot_start_jitter_m: float = 0.3  # m, uniform jitter of the robot start position
     max_walls: int = 16  # static: padded wall-segment slots (worlds with fewer are masked; raycast cost grows with it)

@@ -120,6 +120,17 @@ class AttendEnv:
             return rewards.reward_terms_by_state(state.target.user_state, *args)
         return rewards.reward_terms(self.static.scenario, *args)
 
+    def expert_action(self, state: EnvState, params: EnvParams) -> jax.Array:
+        """(2,) action of the non-learned geometric attendant (:mod:`attend_jax.baselines`) for this
+        scenario's user state (``combined``: the true state), e.g. for demonstration warm-up of a learner."""
+        from attend_jax.baselines import geometric_action
+        from attend_jax.user_state import NAME_TO_STATE
+
+        scen = self.static.scenario
+        us = state.target.user_state if scen == "combined" else jnp.int32(NAME_TO_STATE[scen])
+        rp = params.physics.robot
+        return geometric_action(state, us, rp.v_max, rp.w_max, self.static.n_beams)
+
     # -- API -----------------------------------------------------------------------------------------------
     def reset(self, key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
         state, sensing = reset_physics(key, params.physics, self.static)

@@ -3,7 +3,7 @@
 **Cases.** Case ``i`` resets with ``jax.random.key(i)`` and its step ``t`` (0-based) uses
 ``fold_in(key(i), t + 1)``: the convention of :func:`attend_jax.agents.ddpg.evaluate.rollout_cases`, so a
 case is the same episode here, in the learner's in-training evaluation and whatever batch it runs in.  A
-case list is named by :func:`case_list_version`: ``cases-v1`` (these key rules and the metric definitions
+case list is named by :func:`case_list_version`: ``cases-v2`` (these key rules and the metric definitions
 below) plus a hash of the world file's bytes, the scenario, the number of trials and every config field
 that shapes an episode (``env`` without the world paths, ``robot``, ``lidar``, ``people``, ``scenario``,
 ``perception``).  The observation, reward weights and training settings are not part of it: they change
@@ -64,7 +64,7 @@ from attend_jax.robot import wrap_angle
 from attend_jax.types import EnvState
 from attend_jax.user_state import UserState
 
-CASE_LIST_FORMAT = "cases-v1"
+CASE_LIST_FORMAT = "cases-v2"  # v2: the target takes the designated route
 REWARD_TERMS = ("relative_position", "trans_acc", "rot_acc", "heading", "episode_end")
 #: config sections whose fields shape an episode (hashed into the case-list version)
 EPISODE_SECTIONS = ("env", "robot", "lidar", "people", "scenario", "perception")
@@ -347,7 +347,8 @@ def protocol_config(policy: str, config: str | None = None, scenario: str | None
     exported policy sets ``obs.kind`` / ``obs.resolution`` / ``obs.window_m`` from its policy.json; the
     geometric attendant, which ignores the observation, gets ``obs.kind=lid`` (the cheapest; observations
     do not change the episodes)."""
-    sets = list(overrides)
+    # SPEC "Evaluation protocol": the target walks the world's designated route
+    sets = ["env.designated_route=true", *overrides]
     if policy in BASELINES:
         sets.append("obs.kind=lid")
         default = "configs/walk.yaml"

@@ -33,6 +33,10 @@ class EnvStatic:
     oi_height: int
     oi_width: int
     plan_len: int  # Mt, padded target plan length (route + two detours of two points)
+    #: robot physics + LIDAR backend (``sim.backend``): "kinematic" = exact unicycle, disc-overlap collision and
+    #: the analytic raycast; "mjx" = MuJoCo MJX rigid body, contacts and ``mjx.ray`` (the compiled model is not
+    #: part of this hashable record: :class:`attend_jax.env.AttendEnv` holds it and passes it to the sim).
+    backend: str = "kinematic"
 
     @classmethod
     def from_config(cls, cfg: Config) -> EnvStatic:
@@ -41,7 +45,7 @@ class EnvStatic:
             lidar_noise=cfg.lidar.noise, repelled_by_robot=cfg.people.repelled_by_robot,
             perception=cfg.perception.enabled, obs_kind=cfg.obs.kind, resolution=cfg.obs.resolution,
             k_others=cfg.obs.k_others, oi_height=cfg.obs.oi_height, oi_width=cfg.obs.oi_width,
-            plan_len=cfg.env.max_route_points + 4,
+            plan_len=cfg.env.max_route_points + 4, backend=cfg.sim.backend,
         )
 
 
@@ -53,6 +57,7 @@ class SimParams:
     crowd_min: jax.Array  # int32 fewest other people
     crowd_max: jax.Array  # int32 most other people
     obstacle_jitter_m: jax.Array  # m
+    designated_route: jax.Array  # bool, walk/stand targets take the world's designated route forward
     robot_start_behind_m: jax.Array  # m
     robot_start_jitter_m: jax.Array  # m
     lidar_min_range: jax.Array  # m
@@ -98,7 +103,7 @@ class SimParams:
         return cls(
             dt=f(e.dt), time_limit_s=f(tl), lost_after_s=f(e.lost_after_s), crowd_min=i(e.crowd_min),
             crowd_max=i(e.crowd_max), obstacle_jitter_m=f(e.obstacle_jitter_m),
-            robot_start_behind_m=f(e.robot_start_behind_m), robot_start_jitter_m=f(e.robot_start_jitter_m),
+            designated_route=jnp.bool_(e.designated_route), robot_start_behind_m=f(e.robot_start_behind_m), robot_start_jitter_m=f(e.robot_start_jitter_m),
             lidar_min_range=f(lid.min_range), lidar_max_range=f(lid.max_range), lidar_noise_std=f(lid.noise_std),
             person_radius=f(p.radius), speed_mean=f(p.speed_mean), speed_std=f(p.speed_std),
             speed_min=f(p.speed_min), speed_max=f(p.speed_max), vmax_factor=f(p.vmax_factor),

@@ -11,7 +11,8 @@ target dwells:
 - ``talk``: stops facing its partner, who waits at the talk spot, U(talk_dist_min_m, talk_dist_max_m) in
   front of it, for U(talk_min_s, talk_max_s)                                          (TALKING).
 
-Scenarios (``env.user_state``): ``walk`` a random route (either direction) to its end; ``stand`` a random route
+Scenarios (``env.user_state``): ``walk`` a random route (either direction; with ``env.designated_route`` the
+world's designated route, forward) to its end; ``stand`` a random route
 with a stand event at a random inner waypoint; ``sit`` the route of a random chair with its seat detour;
 ``talk`` the route of a random talk spot with its detour; ``combined`` (paper Fig. 16) the world's
 ``combined`` route with stand, sit and talk events in that order.  Goal: ``walk``/``combined`` when the
@@ -78,8 +79,8 @@ def build_plan(key: jax.Array, world: WorldArrays, sp: SimParams, static: EnvSta
     k_route, k_rev, k_stand, k_chair, k_spot, k_dw1, k_dw2, k_dw3, k_dist = jax.random.split(key, 9)
     scen = static.scenario
     if scen in ("walk", "stand"):
-        route = _pick(k_route, world.route_mask)
-        reverse = jax.random.bernoulli(k_rev)
+        route = jnp.where(sp.designated_route, world.designated_route, _pick(k_route, world.route_mask))
+        reverse = jax.random.bernoulli(k_rev) & ~sp.designated_route
     elif scen == "sit":
         chair = _pick(k_chair, world.chair_mask)
         route, reverse = world.chair_route[chair], jnp.bool_(False)

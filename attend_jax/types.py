@@ -97,3 +97,6 @@ class EnvState:
     t: jax.Array  # () float32 episode time [s]
     steps: jax.Array  # () int32 episode steps
     key: jax.Array  # PRNG key of this episode (only used to derive per-episode randomness)
+    #: mujoco.mjx.Data of this env (``sim.backend = mjx``: robot joints, mocap people / discs, contacts); None
+    #: (an empty pytree) for the kinematic backend
+    mjx_data: object = None

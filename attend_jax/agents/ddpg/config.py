@@ -26,6 +26,7 @@ class TrainConfig:
     grad_clip: float = 10.0  # global-norm gradient clipping; 0 disables
     buffer_bytes: int = 2_000_000_000  # static: replay buffer budget in bytes (sets its capacity)
     learning_starts: int = 20_000  # transitions collected before the first update
+    expert_steps: int = 0  # env steps (all envs) driven by the env's expert_action + OU noise (0 = off)
     steps_per_chunk: int = 16  # env steps per env between host syncs (one jitted chunk)
     updates_per_step: float = 0.25  # update-to-data ratio: gradient updates per vmapped env step
     ou_theta: float = 0.15  # 1/step, Ornstein-Uhlenbeck mean reversion

@@ -121,7 +121,14 @@ class Learner:
         e, a_dim = ts.noise.shape
         # Ornstein-Uhlenbeck with dt = 1 step, independent per env and per action dimension.
         noise = ts.noise - hp.ou_theta * ts.noise + hp.ou_sigma * jax.random.normal(k_noise, (e, a_dim))
-        action = jnp.clip(self.actor.apply(ts.nets.actor, ts.obs) + noise, -1.0, 1.0)
+        mean = self.actor.apply(ts.nets.actor, ts.obs)
+        expert = getattr(self.env, "expert_action", None)
+        if expert is not None and self.cfg.train.expert_steps > 0:
+            # demonstration warm-up: the env's non-learned expert (plus the same OU noise) drives the first
+            # expert_steps env steps, so the replay starts with transitions that attend the target
+            a_exp = jax.vmap(expert, in_axes=(0, None))(ts.env_state, ts.env_params)
+            mean = jnp.where(ts.steps * e < self.cfg.train.expert_steps, a_exp, mean)
+        action = jnp.clip(mean + noise, -1.0, 1.0)
         # the real env's step_batch resets only the envs that are done (vmap(step) resets every env)
         batch_step = getattr(self.env, "step_batch", None) or jax.vmap(self.env.step, in_axes=(0, 0, 0, None))
         obs, env_state, reward, term, trunc, info = batch_step(env_keys(k_env, e), ts.env_state, action,
