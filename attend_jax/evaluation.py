@@ -255,7 +255,7 @@ def summarise_protocol(per_case: dict[str, Any], dt: float) -> dict[str, Any]:
 
 
 def case_list_version(cfg: Config, world_path: str | Path, trials: int) -> str:
-    """``cases-v1-<scenario>-n<trials>-<10 hex>``: the hash covers the world file's bytes, the scenario, the
+    """``cases-v2-<scenario>-n<trials>-<10 hex>``: the hash covers the world file's bytes, the scenario, the
     number of trials and the config sections in :data:`EPISODE_SECTIONS` (``env`` without its world paths)."""
     d = asdict(cfg)
     fields = {s: d[s] for s in EPISODE_SECTIONS}

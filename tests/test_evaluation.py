@@ -107,11 +107,11 @@ def test_no_goal_gives_null_duration():
 def test_case_list_version_names_what_shapes_the_episodes():
     cfg = load_config(ROOT / "configs/walk.yaml")
     v = case_list_version(cfg, ENV2, 500)
-    assert v.startswith("cases-v1-walk-n500-") and v == case_list_version(cfg, ENV2, 500)
+    assert v.startswith("cases-v2-walk-n500-") and v == case_list_version(cfg, ENV2, 500)
     assert v != case_list_version(cfg, ENV2, 499)
     assert v != case_list_version(cfg, "configs/worlds/env1.yaml", 500)
     assert v != case_list_version(load_config(ROOT / "configs/walk.yaml", ["people.radius=0.3"]), ENV2, 500)
-    assert case_list_version(load_config(ROOT / "configs/sit.yaml"), ENV2, 500).startswith("cases-v1-sit-")
+    assert case_list_version(load_config(ROOT / "configs/sit.yaml"), ENV2, 500).startswith("cases-v2-sit-")
     # what a policy sees or how it is scored does not change the cases
     assert v == case_list_version(load_config(ROOT / "configs/walk.yaml", ["obs.kind=lid", "reward.w_heading=2.0",
                                                                            "env.world=configs/worlds/env2.yaml"]),
@@ -258,7 +258,7 @@ def test_script_json_is_reproducible():
         assert o.returncode == 0, o.stderr
     assert outs[0].stdout == outs[1].stdout
     rep = json.loads(outs[0].stdout)
-    assert rep["trials"] == 2 and rep["case_list_version"].startswith("cases-v1-walk-n2-")
+    assert rep["trials"] == 2 and rep["case_list_version"].startswith("cases-v2-walk-n2-")
     bad = subprocess.run([sys.executable, str(ROOT / "scripts/evaluate.py"), "--policy", "/nonexistent"],
                          capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert bad.returncode == 2 and bad.stderr.startswith("error:")
