@@ -80,11 +80,21 @@ def world_sizes(cfg: Config) -> WorldSizes:
 
 
 class AttendEnv:
-    """Functional env for ONE environment; vmap ``reset``/``step`` for a batch (see module docstring)."""
+    """Functional env for ONE environment; vmap ``reset``/``step`` for a batch (see module docstring).
 
-    def __init__(self, static: EnvStatic, world: World) -> None:
+    ``static.backend == "mjx"`` needs ``mjx_backend``, the :class:`attend_jax.mjx.MJXBackend` built from
+    ``world`` (:func:`make_env` builds it).  It is held here rather than in the hashable ``EnvStatic``: it is a
+    compiled model (numpy arrays, an ``mjx.Model``), and the env methods close over it through ``self`` like
+    the rest of the static configuration; ``reset`` / ``step`` pass it to :mod:`attend_jax.sim`.  Params used
+    with it must hold this same world (its walls are baked into the model).
+    """
+
+    def __init__(self, static: EnvStatic, world: World, mjx_backend: Any = None) -> None:
+        if static.backend == "mjx" and mjx_backend is None:
+            raise ValueError("AttendEnv: sim.backend 'mjx' needs mjx_backend (an attend_jax.mjx.MJXBackend of world)")
         self.static = static
         self.world = world
+        self.mjx_backend = mjx_backend if static.backend == "mjx" else None
         self.obs_kind = static.obs_kind
         self.action_size = 2
         self.observation_shape = observations.observation_shape(
@@ -133,14 +143,14 @@ class AttendEnv:
 
     # -- API -----------------------------------------------------------------------------------------------
     def reset(self, key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
-        state, sensing = reset_physics(key, params.physics, self.static)
+        state, sensing = reset_physics(key, params.physics, self.static, self.mjx_backend)
         return self.observe(state, sensing, params), state
 
     def _step_core(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams) -> tuple:
         """One step without the reset: (obs, new state, reward, terminated, truncated, info, reset key)."""
         k_step, k_reset = jax.random.split(key)
         cmd = action_to_command(action, params.physics.robot)
-        new, sensing, ev = physics_step(k_step, state, cmd, params.physics, self.static)
+        new, sensing, ev = physics_step(k_step, state, cmd, params.physics, self.static, self.mjx_backend)
         obs = self.observe(new, sensing, params)
         terms = self.reward_terms(new, ev.collision, ev.lost, params)
         terminated = ev.collision | ev.lost | new.target.goal
@@ -222,4 +232,11 @@ def make_env(cfg: Config, world: str | None = None) -> tuple[AttendEnv, EnvParam
         raise WorldError(f"{path}: env.user_state 'combined' needs a 'combined' entry in the world")
     if cfg.obs.kind not in ("ldm", "lm", "lid", "oi"):
         raise ConfigError(f"obs.kind: unknown {cfg.obs.kind!r}")
-    return AttendEnv(EnvStatic.from_config(cfg), w), make_params(cfg, w)
+    mjx_backend = None
+    if cfg.sim.backend == "mjx":
+        # one MuJoCo model per world (walls are geoms); imported here so the kinematic env never loads mujoco
+        from attend_jax.mjx import MJXBackend, MJXRobotSpec
+
+        mjx_backend = MJXBackend(w, MJXRobotSpec(person_radius=cfg.people.radius), robot_cfg=cfg.robot,
+                                 max_people=cfg.env.max_people, sizes=world_sizes(cfg), dt=cfg.env.dt)
+    return AttendEnv(EnvStatic.from_config(cfg), w, mjx_backend), make_params(cfg, w)

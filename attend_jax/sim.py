@@ -13,9 +13,28 @@ reward and the auto-reset, and vmaps.  Order of one step (``dt`` = one control p
 6. events: collision (the robot disc overlaps a wall, a static disc or a person disc), lost (the target
    not observed for ``lost_after_s``; observed = part of its disc inside the local-map window and at least
    one beam hits it), goal (the scenario's), time limit (truncation, never terminal).
+
+Backends (``EnvStatic.backend``, a static string: the Python ``if`` below picks one at trace time, so the
+kinematic program is exactly the one without the switch):
+
+* ``kinematic`` (default): steps 1, 4 and 6's collision as written above.
+* ``mjx``: the robot is a MuJoCo rigid body (:class:`attend_jax.mjx.MJXBackend`, one compiled model per
+  world, passed to :func:`reset_physics` / :func:`physics_step` / :func:`sense` as ``mjx_backend``; its
+  ``mjx.Data`` lives in ``EnvState.mjx_data``).  Step 2 runs first on the kinematic *prediction* of the robot
+  pose and velocity (the people react to where the commanded robot would be; the social force is a model of
+  intent, not of contact); then the MJX period integrates the robot against walls, discs and the people's
+  mocap capsules (moved from their old to their new positions over the substeps), giving the robot's pose
+  and the collision event (a chassis contact with penetration at any substep, so the robot is stopped by
+  what it hits instead of passing through it); step 4 is :func:`attend_jax.mjx.lidar.mjx_raycast` (the two
+  corner LRFs merged into the same 360-degree beam layout and raw hit indices).  Noise, heights,
+  visibility, the detector and the other events are shared code.  The walls of the MJX model are baked in,
+  so with ``mjx`` the params' world must be the world the backend was built from (no mixed-world batches);
+  the static discs' per-episode jitter is data (mocap positions) and works as in the kinematic backend.
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -28,6 +47,9 @@ from attend_jax.robot import RobotParams, to_body_frame, unicycle_step, wrap_ang
 from attend_jax.social_force import SocialForceParams, integrate_people, social_force
 from attend_jax.types import EnvState, PeopleState, RobotState, WorldArrays
 from attend_jax.world import WALL_HEIGHT
+
+if TYPE_CHECKING:  # the MJX backend imports mujoco; the kinematic path never does
+    from attend_jax.mjx import MJXBackend
 
 HIT_NONE, HIT_STATIC, HIT_TARGET, HIT_OTHER = 0, 1, 2, 3
 
@@ -71,17 +93,40 @@ def _jitter_discs(key: jax.Array, world: WorldArrays, jitter: jax.Array) -> jax.
     return world.discs.at[:, :2].add(d)
 
 
+def _check_backend(static: EnvStatic, mjx_backend: MJXBackend | None) -> bool:
+    """True for the MJX backend (static); raises ValueError if it was asked for without a model."""
+    if static.backend == "mjx":
+        if mjx_backend is None:
+            raise ValueError("sim.backend 'mjx' needs the compiled model: pass mjx_backend= (AttendEnv does)")
+        return True
+    if static.backend != "kinematic":
+        raise ValueError(f"sim.backend: unknown {static.backend!r}")
+    return False
+
+
 def sense(key: jax.Array, pose: jax.Array, ppl: PeopleState, discs: jax.Array, tracks: object,
-          p: PhysicsParams, static: EnvStatic) -> tuple[Sensing, object]:
-    """Raycast from ``pose`` and run the detector."""
+          p: PhysicsParams, static: EnvStatic, mjx_backend: MJXBackend | None = None,
+          mjx_data: object = None) -> tuple[Sensing, object]:
+    """Raycast from ``pose`` and run the detector.
+
+    With ``static.backend == "mjx"`` the scan is ``mjx_raycast`` of ``mjx_data`` (the env's mjx.Data with
+    current kinematics, whose robot pose is ``pose``) through ``mjx_backend``; ``discs`` and ``ppl.pos`` are
+    then only used for heights, visibility and the detector (the model already holds them)."""
     w, sp = p.world, p.sim
     k_noise, k_det = jax.random.split(key)
     n_s, n_c = w.walls.shape[0], discs.shape[0]
-    pdiscs = jnp.concatenate([ppl.pos, jnp.full((static.max_people, 1), sp.person_radius)], axis=1)
-    all_discs = jnp.concatenate([discs, pdiscs], axis=0)
-    mask = jnp.concatenate([w.disc_mask, ppl.active])
-    ranges, hit = lidar.raycast(pose, w.walls, all_discs, static.n_beams, sp.lidar_max_range,
-                                wall_mask=w.wall_mask, disc_mask=mask, min_range=sp.lidar_min_range)
+    if _check_backend(static, mjx_backend):
+        from attend_jax.mjx.lidar import mjx_raycast
+
+        # the same raw hit layout (wall i, S + disc j, S + C + person p, -1 none) as lidar.raycast
+        ranges, _, hit = mjx_raycast(mjx_backend, mjx_data, static.n_beams, sp.lidar_max_range,
+                                     sp.lidar_min_range)
+    else:
+        pdiscs = jnp.concatenate([ppl.pos, jnp.full((static.max_people, 1), sp.person_radius)], axis=1)
+        all_discs = jnp.concatenate([discs, pdiscs], axis=0)
+        mask = jnp.concatenate([w.disc_mask, ppl.active])
+        ranges, hit = lidar.raycast(pose, w.walls, all_discs, static.n_beams, sp.lidar_max_range,
+                                    wall_mask=w.wall_mask, disc_mask=mask, min_range=sp.lidar_min_range)
     if static.lidar_noise:
         noisy = ranges + sp.lidar_noise_std * jax.random.normal(k_noise, ranges.shape)
         ranges = jnp.where(hit >= 0, jnp.clip(noisy, sp.lidar_min_range, sp.lidar_max_range), ranges)
@@ -123,9 +168,14 @@ def target_observed(pose: jax.Array, ppl: PeopleState, visible: jax.Array, sp: S
     return visible[0] & (jnp.abs(rel[0]) <= half) & (jnp.abs(rel[1]) <= half)
 
 
-def reset_physics(key: jax.Array, p: PhysicsParams, static: EnvStatic) -> tuple[EnvState, Sensing]:
-    """Draw a fresh episode: jittered world, target plan and start, robot start behind it, crowd."""
+def reset_physics(key: jax.Array, p: PhysicsParams, static: EnvStatic, mjx_backend: MJXBackend | None = None
+                  ) -> tuple[EnvState, Sensing]:
+    """Draw a fresh episode: jittered world, target plan and start, robot start behind it, crowd.
+
+    ``mjx_backend`` (required iff ``static.backend == "mjx"``): the robot starts at rest at the drawn pose in
+    a fresh ``mjx.Data`` with the drawn people and jittered discs (``EnvState.mjx_data``)."""
     w, sp = p.world, p.sim
+    use_mjx = _check_backend(static, mjx_backend)
     k_disc, k_plan, k_start, k_robot, k_crowd, k_tspeed, k_sense, k_ep = jax.random.split(key, 8)
     discs = _jitter_discs(k_disc, w, sp.obstacle_jitter_m)
     plan = scenarios.build_plan(k_plan, w, sp, static)
@@ -159,23 +209,31 @@ def reset_physics(key: jax.Array, p: PhysicsParams, static: EnvStatic) -> tuple[
         desired_speed=ppl.desired_speed.at[0].set(t_speed), face_yaw=ppl.face_yaw.at[0].set(heading),
     )
     tracks = init_tracks(static.max_people)
-    sensing, tracks = sense(k_sense, pose, ppl, discs, tracks, p, static)
+    mjx_data = None
+    if use_mjx:
+        # real discs first in the padded layout (world.to_arrays), the model has exactly those
+        mjx_data = mjx_backend.reset(pose, ppl.pos, ppl.active, disc_xy=discs[:mjx_backend.n_discs, :2])
+    sensing, tracks = sense(k_sense, pose, ppl, discs, tracks, p, static, mjx_backend, mjx_data)
     zero2 = jnp.zeros(2, jnp.float32)
     state = EnvState(
         robot=RobotState(pose=pose, cmd=zero2, prev_cmd=zero2), people=ppl, target=target, tracks=tracks,
         discs=discs,
         ranges=sensing.ranges, hit=sensing.hit, unseen_t=jnp.float32(0.0), t=jnp.float32(0.0),
-        steps=jnp.int32(0), key=k_ep,
+        steps=jnp.int32(0), key=k_ep, mjx_data=mjx_data,
     )
     return state, sensing
 
 
-def physics_step(key: jax.Array, state: EnvState, cmd: jax.Array, p: PhysicsParams, static: EnvStatic
-                 ) -> tuple[EnvState, Sensing, Events]:
-    """Advance one control period with the robot command ``cmd`` = (v [m/s], omega [rad/s])."""
+def physics_step(key: jax.Array, state: EnvState, cmd: jax.Array, p: PhysicsParams, static: EnvStatic,
+                 mjx_backend: MJXBackend | None = None) -> tuple[EnvState, Sensing, Events]:
+    """Advance one control period with the robot command ``cmd`` = (v [m/s], omega [rad/s]).
+
+    ``mjx_backend`` (required iff ``static.backend == "mjx"``) steps ``state.mjx_data`` (module docstring)."""
     w, sp = p.world, p.sim
+    use_mjx = _check_backend(static, mjx_backend)
     k_sense, _ = jax.random.split(key)
     dt = sp.dt
+    # kinematic: the robot's new pose; mjx: the prediction the people's social force reacts to
     pose = unicycle_step(state.robot.pose, cmd, dt)
 
     ppl, gdir = crowd.walker_intent(state.people, w, sp)
@@ -195,8 +253,12 @@ def physics_step(key: jax.Array, state: EnvState, cmd: jax.Array, p: PhysicsPara
     ppl = ppl.replace(yaw=crowd.update_yaw(ppl, held0))
     target, ppl = scenarios.target_update(state.target, ppl, sp, static)
 
-    sensing, tracks = sense(k_sense, pose, ppl, state.discs, state.tracks, p, static)
-    collision = robot_collides(pose, ppl, state.discs, p)
+    mjx_data = None
+    if use_mjx:
+        mjx_data, pose, collision = mjx_backend.step(state.mjx_data, cmd, ppl.pos, dt, ppl.active)
+    sensing, tracks = sense(k_sense, pose, ppl, state.discs, state.tracks, p, static, mjx_backend, mjx_data)
+    if not use_mjx:
+        collision = robot_collides(pose, ppl, state.discs, p)
     observed = target_observed(pose, ppl, sensing.visible, sp)
     unseen_t = jnp.where(observed, 0.0, state.unseen_t + dt)
     lost = unseen_t >= sp.lost_after_s - 0.5 * dt
@@ -207,7 +269,7 @@ def physics_step(key: jax.Array, state: EnvState, cmd: jax.Array, p: PhysicsPara
     new = state.replace(
         robot=RobotState(pose=pose, cmd=cmd.astype(jnp.float32), prev_cmd=state.robot.cmd),
         people=ppl, target=target, tracks=tracks, ranges=sensing.ranges, hit=sensing.hit,
-        unseen_t=unseen_t, t=t, steps=state.steps + 1,
+        unseen_t=unseen_t, t=t, steps=state.steps + 1, mjx_data=mjx_data,
     )
     return new, sensing, Events(collision=collision, lost=lost, goal=goal, time_limit=time_limit,
                                 observed=observed)

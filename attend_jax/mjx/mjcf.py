@@ -13,7 +13,7 @@ What the model contains (all lengths in metres, masses in kg, the world frame of
   part exactly as it would meet the cylinder, and (capsule, capsule) collision is exact: a capsule is the
   cylinder everywhere the robot and the LIDAR can touch it.  Each disc is a mocap body so that per-episode
   jitter (``env.obstacle_jitter_m``) is data (``mocap_pos``), not a new model.
-* **People**: ``max_people`` mocap bodies, each a vertical capsule of ``person_radius`` (0.25 m) whose
+* **People**: ``max_people`` mocap bodies, each a vertical capsule of ``MJXRobotSpec.person_radius`` (0.25 m) whose
   cylindrical part spans z in [0, ``person_height``]; moved kinematically every substep from the social-force
   positions.  Inactive slots are parked ``PARK_Z`` below the floor, out of every ray and contact.
 * **Robot** (paper Fig. 9, differential drive): a chassis body on four joints (slide x, slide y, slide z and
@@ -87,6 +87,7 @@ class MJXRobotSpec:
     lrf_height: float = 0.35  # m above the floor (below chair / pillar / person tops)
     lrf_fov: float = 1.5 * math.pi  # rad, 270 deg per LRF (Hokuyo UST-20LX)
     person_height: float = 1.6  # m, cylindrical part of the person capsule (the LRF only needs it > lrf_height)
+    person_radius: float = 0.25  # m, person capsule radius (the env passes people.radius, SPEC 0.25 m)
     wall_half_thickness: float = 2.0e-4  # m, half thickness of the wall boxes (see module docstring)
     timestep: float = 0.01  # s, physics step; n_substeps = round(dt / timestep) per control period
     max_geom_pairs: int = 4  # MJX broadphase: nearest pairs per geom-type group checked for contact
@@ -191,7 +192,7 @@ def world_to_mjcf(world: World, robot_cfg: RobotConfig, max_people: int,
     ph = 0.5 * s.person_height
     for p in range(max_people):
         a(f'    <body name="person_{p}" mocap="true" pos="{_f(0.0, 0.0, PARK_Z)}">'
-          f'<geom name="person_{p}" type="capsule" size="{_f(0.25, ph)}" group="{GROUP_SCAN}" '
+          f'<geom name="person_{p}" type="capsule" size="{_f(s.person_radius, ph)}" group="{GROUP_SCAN}" '
           f'material="person" contype="{ob[0]}" conaffinity="{ob[1]}"/></body>')
     # the robot body frame sits at axle height, so wheel centres are at its origin
     cz = 0.5 * (s.chassis_z[0] + s.chassis_z[1]) - rw
