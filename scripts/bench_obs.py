@@ -17,6 +17,11 @@ EDT: ``edt_maps_per_s`` = ``attend_jax.maps.distance_transform`` jit(vmap) over 
 (2 % occupied), steady state; ``scipy_edt_maps_per_s`` = ``scipy.ndimage.distance_transform_edt`` one map
 at a time.  Initial states come from one jitted batched reset at the largest size (the physics state does
 not depend on the observation kind), sliced for the smaller sizes.
+
+Measured (shared 2-core CPU, load ~6-8, N = 50, 10 steps x 2 repeats; env steps/s at B = 1024 / 4096):
+ldm 3126 / 3521, lm 10788 / 3778 (rerun alone: 13496 / 13347; one call hit a load spike), lid
+19673 / 16381, oi 1530 / 1610 (params closed over, see above); 4 % of steps end an episode under random
+actions; compile 40-80 s per pair; EDT 57k maps/s vs scipy 4.7k maps/s.
 """
 
 from __future__ import annotations
