@@ -1,11 +1,13 @@
 """Benchmark the full simulation step (people, robot, raycast, detector, events; 12 people, 720 beams, env1).
 
-    python scripts/bench_env.py --json [--sizes 256,1024,4096,16384] [--steps 50]
+    python scripts/bench_env.py --json [--sizes 256,1024,4096,16384] [--steps 50] [--backend kinematic|mjx]
 
 Prints one JSON object: env_steps_per_s per batch size (steady state, a jitted ``lax.fori_loop`` of
 ``--steps`` vmapped steps), compile_s (first call at the first size, including tracing), peak_rss_mb, the
 numpy reference's steps/s for one env (raycast + social force + kinematics, attend_jax.reference) and the
 speed-up at B = 4096.  Observation and reward are not included (scripts/bench_obs.py measures those).
+``--backend mjx`` runs the same step with ``sim.backend=mjx`` (MuJoCo MJX robot physics and the ``mjx.ray``
+corner-LRF scan, see attend_jax.sim); the JSON keys are the same plus ``backend``.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ def main() -> None:
     ap.add_argument("--sizes", default="256,1024,4096,16384")
     ap.add_argument("--steps", type=int, default=50, help="steps per timed call")
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--backend", default="kinematic", choices=["kinematic"])
+    ap.add_argument("--backend", default="kinematic", choices=["kinematic", "mjx"])
     args = ap.parse_args()
 
     import jax
@@ -39,9 +41,9 @@ def main() -> None:
     from attend_jax.reference import integrate_people_np, raycast_np, social_force_np, unicycle_np
     from attend_jax.sim import physics_step, reset_physics
 
-    cfg = load_config(args.config)
+    cfg = load_config(args.config, [f"sim.backend={args.backend}"])
     env, params = make_env(cfg)
-    phys, static = params.physics, env.static
+    phys, static, mjx_backend = params.physics, env.static, env.mjx_backend  # mjx_backend None: kinematic
 
     def rollout(keys: jax.Array, states, n: int):
         def body(i, carry):
@@ -49,15 +51,16 @@ def main() -> None:
             k, ks = jax.random.split(k)
             sub = jax.random.split(ks, keys.shape[0])
             cmd = jnp.tile(jnp.array([0.5, 0.2]), (keys.shape[0], 1))
-            st, _, _ = jax.vmap(physics_step, in_axes=(0, 0, 0, None, None))(sub, st, cmd, phys, static)
+            st, _, _ = jax.vmap(physics_step, in_axes=(0, 0, 0, None, None, None))(sub, st, cmd, phys, static,
+                                                                               mjx_backend)
             return st, k
 
         st, _ = jax.lax.fori_loop(0, n, body, (states, keys[0]))
         return st
 
     run = jax.jit(rollout, static_argnums=2, donate_argnums=1)
-    reset = jax.jit(jax.vmap(lambda k: reset_physics(k, phys, static)[0]))
-    out = {"env_steps_per_s": {}, "config": args.config, "steps_per_call": args.steps,
+    reset = jax.jit(jax.vmap(lambda k: reset_physics(k, phys, static, mjx_backend)[0]))
+    out = {"env_steps_per_s": {}, "config": args.config, "backend": args.backend, "steps_per_call": args.steps,
            "device": str(jax.devices()[0])}
     compile_s = None
     for b in [int(s) for s in args.sizes.split(",")]:
