@@ -28,7 +28,6 @@ beam hit (0 static/wall, 1 target, 2 other person); a beam that hit nothing leav
 
 from __future__ import annotations
 
-import math
 
 import flax.struct
 import jax
@@ -149,7 +148,7 @@ def oi_observation(
     kind = inp.hit_kind[beam]
     top = jnp.arctan2(inp.hit_height[beam] - camera_height_m, rho)  # (W,) rad
     bottom = jnp.arctan2(-camera_height_m, rho)
-    vfov = math.radians(vfov_deg)
+    vfov = jnp.deg2rad(vfov_deg)  # traced (params), so no math.radians
     rows = jnp.arange(oi_height, dtype=jnp.float32)
     elev = vfov / 2.0 - (rows + 0.5) * (vfov / oi_height)  # (H,) rad, row 0 at the top
     painted = (elev[:, None] >= bottom[None, :]) & (elev[:, None] <= top[None, :]) & (kind[None, :] != HIT_NONE)

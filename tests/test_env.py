@@ -74,7 +74,7 @@ def test_reset_step_shapes_and_jit() -> None:
 @pytest.mark.parametrize("kind,shape", [("lm", (3, 25, 25)), ("lid", (720 + 4 + 20,)), ("oi", (3, 32, 360))])
 def test_observation_kinds(kind: str, shape: tuple) -> None:
     env, params, _ = _env("walk", kind, ("obs.resolution=25",))
-    obs, _ = env.reset(jax.random.key(0), params)
+    obs, _ = jax.jit(env.reset)(jax.random.key(0), params)  # params traced, as the trainer passes them
     assert obs.shape == shape == env.observation_shape
 
 
