@@ -42,7 +42,7 @@ TARGET_AWAY = (22.0, 5.0)  # the target, in the same empty room, out of the robo
 R_ROBOT = 0.30  # m, chassis radius (robot.radius)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _env(path: str, extra: tuple[str, ...] = ()):
     cfg = load_config(path, list(extra))
     return make_env(cfg) + (cfg,)
@@ -134,7 +134,7 @@ def _put_at_wall(env: AttendEnv, st):
     )
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _rollout(path: str, extra: tuple[str, ...], n_steps: int, wall: bool) -> dict:
     env, params, _ = _env(path, extra)
     if wall:  # never "lost" (the wall env's target is out of view); the time limit is far away
