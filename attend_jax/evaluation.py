@@ -433,6 +433,7 @@ class Protocol:
         return {
             "policy": self.policy, "scenario": self.cfg.env.user_state, "world": self.env.world.name,
             "case_list_version": case_list_version(self.cfg, self.world_path, trials),
+            "backend": self.cfg.sim.backend,
             "max_steps": self.max_steps, **summarise_protocol(per_case, float(self.cfg.env.dt)),
         }
 

@@ -38,6 +38,8 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="section.key=value")
     ap.add_argument("--max-steps", type=int, default=None, help="cut episodes short (tests; default: time limit)")
     ap.add_argument("--chunk", type=int, default=50, help="steps per scan chunk between all-done checks")
+    ap.add_argument("--backend", default=None, choices=["kinematic", "mjx"],
+                    help="physics backend (default: the config's sim.backend); same cases on both")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
@@ -47,7 +49,8 @@ def main() -> None:
 
         if args.trials < 1:
             raise ConfigError(f"--trials: must be >= 1, got {args.trials}")
-        cfg = protocol_config(args.policy, args.config, args.scenario, tuple(args.set))
+        sets = tuple(args.set) + ((f"sim.backend={args.backend}",) if args.backend else ())
+        cfg = protocol_config(args.policy, args.config, args.scenario, sets)
         report, timing = evaluate(args.policy, cfg, world=args.world, trials=args.trials,
                                   max_steps=args.max_steps, chunk=args.chunk)
         print(f"compile {timing['compile_s']:.1f} s, run {timing['run_s']:.1f} s", file=sys.stderr)
