@@ -43,6 +43,7 @@ class HParams:
     ou_sigma: jax.Array  # OU scale, action units
     target_noise: jax.Array  # TD3 target smoothing std, action units (0 = off)
     target_noise_clip: jax.Array  # TD3 smoothing clip, action units
+    preact_l2: jax.Array  # weight of mean(atanh(a)^2) in the actor loss: keeps tanh out of saturation (0 = off)
 
 
 HPARAM_FIELDS = tuple(HParams.__dataclass_fields__)
@@ -124,7 +125,11 @@ def make_update(
         def actor_loss(ap: Params) -> jax.Array:
             a = actor_apply(ap, batch.obs)
             q = q_all(critic, batch.obs, a)[0]  # TD3 and DDPG both use the first critic here
-            return -jnp.sum(w * q) / wsum
+            # a saturated tanh has no gradient and the critic extrapolates badly there: penalise the
+            # pre-activation (recovered as atanh of the clipped action), which only bites near +-1
+            z = jnp.arctanh(jnp.clip(a, -0.999, 0.999))
+            reg = hp.preact_l2 * jnp.sum(w * jnp.mean(z * z, axis=-1)) / wsum
+            return -jnp.sum(w * q) / wsum + reg
 
         def actor_step(_: None) -> tuple[Params, Any, Params, Params, jax.Array, jax.Array]:
             a_loss, a_grads = jax.value_and_grad(actor_loss)(nets.actor)
