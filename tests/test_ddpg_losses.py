@@ -175,3 +175,28 @@ def test_uint8_quantisation_of_ldm_is_within_half_a_step():
     x = jnp.linspace(0.0, math.sqrt(2.0), 1001)
     back = replay.dequantise(replay.quantise(x, "ldm"), "ldm")
     assert float(jnp.max(jnp.abs(back - x))) <= math.sqrt(2.0) / 255 / 2 + 1e-6
+
+
+def test_bc_alpha_pulls_the_actor_toward_replayed_actions() -> None:
+    """TD3+BC: with a critic that ignores the action, the actor loss is |a - a_replay|^2 (plus a constant),
+    so one actor step moves pi(s) toward the batch actions; with bc_alpha = 0 it does not move at all."""
+    actor_apply = lambda p, o: jnp.tanh(o @ p["w"])  # noqa: E731
+    critic_apply = lambda p, o, a: jnp.sum(o, axis=-1) * p["c"]  # noqa: E731 - independent of the action
+    update = losses.make_update(actor_apply, critic_apply, twin=False, policy_delay=1)
+    obs = jnp.ones((8, 3), jnp.float32)
+    target_a = jnp.full((8, 2), 0.5, jnp.float32)
+    batch = replay.Batch(obs=obs, action=target_a, reward=jnp.zeros(8), terminated=jnp.zeros(8, bool),
+                         next_obs=obs, mask=jnp.ones(8))
+    actor_p = {"w": jnp.zeros((3, 2))}
+    critic_p = {"c": jnp.float32(1.0)}
+    nets = losses.Nets(actor=actor_p, critic=critic_p, actor_target=actor_p, critic_target=critic_p,
+                       actor_opt=losses.ADAM.init(actor_p), critic_opt=losses.ADAM.init(critic_p))
+    base = dict(gamma=0.99, tau=0.005, actor_lr=1e-2, critic_lr=0.0, grad_clip=0.0, ou_theta=0.15, ou_sigma=0.2,
+                target_noise=0.0, target_noise_clip=0.5, preact_l2=0.0)
+    moved = {}
+    for alpha in (0.0, 2.5):
+        hp = losses.HParams(**{k: jnp.float32(v) for k, v in {**base, "bc_alpha": alpha}.items()})
+        new, _ = update(nets, hp, batch, jax.random.key(0), jnp.int32(0))
+        moved[alpha] = float(jnp.mean(actor_apply(new.actor, obs)))
+    assert moved[0.0] == pytest.approx(0.0, abs=1e-7)
+    assert moved[2.5] > 0.01

@@ -36,6 +36,7 @@ class TrainConfig:
     target_noise_clip: float = 0.5  # TD3: clip of the smoothing noise
     policy_delay: int = 1  # TD3: critic updates per actor update (1 = DDPG)
     preact_l2: float = 0.0  # actor-loss weight of mean(atanh(a)^2), against tanh saturation (0 = off)
+    bc_alpha: float = 0.0  # TD3+BC actor loss: -alpha Q/mean|Q| + |a - a_replay|^2 (0 = plain DDPG)
     checkpoint_every_chunks: int = 50  # chunks between orbax checkpoints
     log_every_chunks: int = 5  # chunks between JSONL/TensorBoard log lines
     network: str = "conv_small"  # static: architecture name (agents/ddpg/networks.py; "mlp" for lid)
