@@ -47,8 +47,11 @@ def _offsets(state_id: jax.Array) -> tuple[jax.Array, jax.Array]:
         (state_id == UserState.SITTING) | (state_id == UserState.TALKING)
 
 
+DEFAULT_GAINS = GeometricGains()
+
+
 def geometric_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: jax.Array,
-                     n_beams: int, gains: GeometricGains = GeometricGains()) -> jax.Array:
+                     n_beams: int, gains: GeometricGains = DEFAULT_GAINS) -> jax.Array:
     """(2,) action in [-1, 1] for one env."""
     pose = state.robot.pose
     t_pos = state.tracks.last_pos[0]

@@ -28,7 +28,6 @@ beam hit (0 static/wall, 1 target, 2 other person); a beam that hit nothing leav
 
 from __future__ import annotations
 
-
 import flax.struct
 import jax
 import jax.numpy as jnp

@@ -192,8 +192,8 @@ def load_eth_ucy_dyads(data_dir: str | Path, min_speed: float = 0.3) -> dict[str
             if len(group) != 2:
                 continue
             a, b = group
-            frames_a = {int(f) for f, p in zip(obs[:, 0], obs[:, 1]) if int(p) == a}
-            frames_b = {int(f) for f, p in zip(obs[:, 0], obs[:, 1]) if int(p) == b}
+            frames_a = {int(f) for f, p in zip(obs[:, 0], obs[:, 1], strict=True) if int(p) == a}
+            frames_b = {int(f) for f, p in zip(obs[:, 0], obs[:, 1], strict=True) if int(p) == b}
             for fr in sorted(frames_a & frames_b):
                 pa, pb = table[(fr, a)], table[(fr, b)]
                 va, vb = pa[2:], pb[2:]

@@ -128,7 +128,7 @@ class RewardParams:
     prior: CompanionPrior  # distrib(x, y) of eq. (5)
 
     @classmethod
-    def from_config(cls, cfg: RewardConfig | None = None, prior: CompanionPrior | None = None) -> "RewardParams":
+    def from_config(cls, cfg: RewardConfig | None = None, prior: CompanionPrior | None = None) -> RewardParams:
         """From ``attend_jax.config.RewardConfig``; the prior from ``cfg.companion_prior`` ("" = SPEC default)
         unless ``prior`` is given."""
         cfg = RewardConfig() if cfg is None else cfg

@@ -40,9 +40,10 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from attend_jax import lidar, people as crowd, scenarios
-from attend_jax.perception import Detections, PerceptionParams, detect, init_tracks
+from attend_jax import lidar, scenarios
+from attend_jax import people as crowd
 from attend_jax.params import EnvStatic, SimParams
+from attend_jax.perception import Detections, PerceptionParams, detect, init_tracks
 from attend_jax.robot import RobotParams, to_body_frame, unicycle_step, wrap_angle
 from attend_jax.social_force import SocialForceParams, integrate_people, social_force
 from attend_jax.types import EnvState, PeopleState, RobotState, WorldArrays

@@ -14,7 +14,7 @@ from attend_jax.config import load_config
 from attend_jax.env import make_env
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _adapter() -> BraxAttendEnv:
     cfg = load_config("configs/base.yaml", ["env.user_state=walk", "obs.kind=lid", "env.time_limit_s=0.3",
                                            "env.lost_after_s=5.0", "env.crowd_min=0",

@@ -11,12 +11,11 @@ import pytest
 
 from attend_jax.config import ConfigError, load_config
 from attend_jax.env import make_env
-from attend_jax.scenarios import PH_DONE
 from attend_jax.sim import physics_step, reset_physics
 from attend_jax.user_state import UserState
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _env(scenario: str = "walk", kind: str = "lid", extra: tuple[str, ...] = ()):
     cfg = load_config("configs/base.yaml", [f"env.user_state={scenario}", f"obs.kind={kind}", *extra])
     return make_env(cfg) + (cfg,)
@@ -29,13 +28,13 @@ def _with_sim(params, **changes):
     return params.replace(physics=params.physics.replace(sim=sim))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _jitted(scenario: str = "walk", kind: str = "lid"):
     env, _, _ = _env(scenario, kind)
     return jax.jit(env.reset), jax.jit(env.step)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _phys_rollout(scenario: str, n_envs: int, n_steps: int, seed: int = 0):
     """Physics-only rollout with the robot standing still; returns per-step (user_state, height, pos...)."""
     env, params, _ = _env(scenario)

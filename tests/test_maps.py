@@ -9,7 +9,14 @@ import pytest
 from scipy import ndimage
 
 from attend_jax import maps
-from attend_jax.maps import _edt_separable_full, _pass_dtypes, distance_transform, ldm, local_maps, rasterise_capsules
+from attend_jax.maps import (
+    _edt_separable_full,
+    _pass_dtypes,
+    distance_transform,
+    ldm,
+    local_maps,
+    rasterise_capsules,
+)
 
 RES = [25, 38, 50, 75, 100]
 _edt = jax.jit(jax.vmap(distance_transform))

@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 
 from attend_jax.prior import (
-    PriorError, default_prior, distrib, fit_mirrored_lobes, load_eth_ucy_dyads, load_prior, save_prior,
+    PriorError,
+    default_prior,
+    distrib,
+    fit_mirrored_lobes,
+    load_eth_ucy_dyads,
+    load_prior,
+    save_prior,
 )
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "eth_ucy"

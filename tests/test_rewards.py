@@ -4,13 +4,20 @@ import math
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import pytest
 
 from attend_jax.config import RewardConfig
 from attend_jax.rewards import (
-    RewardParams, heading_sit_talk, heading_walk, position_sit, position_talk, position_walk, reward_terms,
-    reward_terms_by_state, rot_acc, trans_acc,
+    RewardParams,
+    heading_sit_talk,
+    heading_walk,
+    position_sit,
+    position_talk,
+    position_walk,
+    reward_terms,
+    reward_terms_by_state,
+    rot_acc,
+    trans_acc,
 )
 
 PI = math.pi
