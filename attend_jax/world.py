@@ -325,8 +325,9 @@ def _check_access(ctx: _Ctx, world: World, item: str, route: str, access: Any, t
     if route not in world.routes:
         raise ctx.fail(item, f"route: no route named {route!r}")
     n = len(world.routes[route])
-    if isinstance(access, bool) or not isinstance(access, int) or not 0 <= access < n:
-        raise ctx.fail(item, f"access: expected a waypoint index 0..{n - 1} of route {route!r}, got {access!r}")
+    # >= 1: the target starts on the route's first leg, past waypoint 0, so a detour there would be skipped
+    if isinstance(access, bool) or not isinstance(access, int) or not 1 <= access < n:
+        raise ctx.fail(item, f"access: expected a waypoint index 1..{n - 1} of route {route!r}, got {access!r}")
     a = world.routes[route][access]
     _check_path(ctx, world, f"{item} (from {route}[{access}])", a, target)
 
@@ -358,8 +359,8 @@ def _check_geometry(world: World, ctx: _Ctx) -> None:
         if c.route not in world.routes:
             raise ctx.fail(f"chairs[{i}]", f"route: no route named {c.route!r}")
         n = len(world.routes[c.route])
-        if not 0 <= c.access < n:
-            raise ctx.fail(f"chairs[{i}]", f"access: expected a waypoint index 0..{n - 1}, got {c.access}")
+        if not 1 <= c.access < n:  # >= 1 for the same reason as talk spots (see _check_access)
+            raise ctx.fail(f"chairs[{i}]", f"access: expected a waypoint index 1..{n - 1}, got {c.access}")
         a = world.routes[c.route][c.access]
         seat = np.array([c.x, c.y])
         for k, w in enumerate(world.walls):

@@ -126,3 +126,9 @@ def test_padding_overflow() -> None:
     w = load_world(ENV1)
     with pytest.raises(WorldError, match="exceed the padded size"):
         to_arrays(w, WorldSizes(max_walls=4))
+
+
+def test_detour_access_must_not_be_the_first_waypoint() -> None:
+    d = _data()
+    d["chairs"][0]["access"] = 0
+    _expect(d, "chairs[0]: access: expected a waypoint index 1..")
