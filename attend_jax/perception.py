@@ -29,6 +29,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from attend_jax.config import PerceptionConfig
+from attend_jax.robot import wrap_angle  # the one [-pi, pi) wrap of the package
 
 
 @struct.dataclass
@@ -80,11 +81,6 @@ def init_tracks(num_people: int) -> TrackState:
         vel=jnp.zeros((num_people, 2), jnp.float32),
         initialised=jnp.zeros((num_people,), bool),
     )
-
-
-def wrap_angle(a: jax.Array) -> jax.Array:
-    """Wrap radians to [-pi, pi)."""
-    return (a + jnp.pi) % (2.0 * jnp.pi) - jnp.pi
 
 
 def detect(

@@ -29,13 +29,9 @@ from jax import lax
 
 from attend_jax.config import RewardConfig
 from attend_jax.prior import CompanionPrior, default_prior, distrib, load_prior
+from attend_jax.robot import wrap_angle  # the one [-pi, pi) wrap of the package
 
 PI = math.pi
-
-
-def wrap_angle(a: jax.Array) -> jax.Array:
-    """Wrap radians to [-pi, pi)."""
-    return jnp.mod(jnp.asarray(a) + PI, 2.0 * PI) - PI
 
 
 def trans_acc(acc: jax.Array, thresh: float | jax.Array = 0.3) -> jax.Array:
