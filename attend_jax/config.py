@@ -102,6 +102,11 @@ class PeopleConfig:
     seated_height_mean: float = 0.80  # m, detector height of a seated person
     seated_height_std: float = 0.08  # m
     repelled_by_robot: bool = True  # the robot repels people like a person does
+    # the target (the user, who walks *with* its attendant) feels that force too; off by default: at the
+    # companion distance (0.7 m) Helbing's repulsion pushes the user about 0.7 m/s^2 sideways, and a robot
+    # catching up from behind shoved the target off its route (measured: erratic turns, most of the
+    # geometric attendant's collisions were with the target), which no real walking pair does
+    target_repelled_by_robot: bool = False
     frac_standing: float = 0.2  # fraction of the crowd that stands still
     frac_talking: float = 0.3  # fraction of the crowd in talking groups of 2-3
     waypoint_tol_m: float = 0.4  # m, a waypoint counts as reached within this distance

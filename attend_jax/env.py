@@ -130,16 +130,28 @@ class AttendEnv:
             return rewards.reward_terms_by_state(state.target.user_state, *args)
         return rewards.reward_terms(self.static.scenario, *args)
 
-    def expert_action(self, state: EnvState, params: EnvParams) -> jax.Array:
-        """(2,) action of the non-learned geometric attendant (:mod:`attend_jax.baselines`) for this
-        scenario's user state (``combined``: the true state), e.g. for demonstration warm-up of a learner."""
-        from attend_jax.baselines import geometric_action
+    def expert_action(self, state: EnvState, params: EnvParams, kind: str = "geometric") -> jax.Array:
+        """(2,) action of a non-learned attendant for this scenario's user state (``combined``: the true
+        state), e.g. for demonstrations or expert labels of a learner.  ``kind`` (static):
+        ``geometric`` (:mod:`attend_jax.baselines`) or ``dwa`` (:mod:`attend_jax.dwa`)."""
         from attend_jax.user_state import NAME_TO_STATE
 
         scen = self.static.scenario
         us = state.target.user_state if scen == "combined" else jnp.int32(NAME_TO_STATE[scen])
         rp = params.physics.robot
-        return geometric_action(state, us, rp.v_max, rp.w_max, self.static.n_beams)
+        if kind == "geometric":
+            from attend_jax.baselines import geometric_action
+
+            return geometric_action(state, us, rp.v_max, rp.w_max, self.static.n_beams)
+        if kind == "dwa":
+            from attend_jax.dwa import dwa_action
+
+            ph, rw = params.physics, params.reward
+            w = ph.world
+            return dwa_action(state, us, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
+                              w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.window_m, rw.acc_t_thresh,
+                              rw.acc_r_thresh)
+        raise ValueError(f"expert kind: unknown {kind!r} (geometric | dwa)")
 
     # -- API -----------------------------------------------------------------------------------------------
     def reset(self, key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:

@@ -26,6 +26,7 @@ class EnvStatic:
     n_beams: int  # LIDAR beams over 360 deg
     lidar_noise: bool  # add Gaussian range noise
     repelled_by_robot: bool  # people feel the robot's social force
+    target_repelled_by_robot: bool  # ... and the target (slot 0) too
     perception: bool  # detector noise on (False = ground truth)
     obs_kind: str  # ldm | lm | lid | oi
     resolution: int  # N of the local maps
@@ -43,6 +44,7 @@ class EnvStatic:
         return cls(
             scenario=cfg.env.user_state, max_people=cfg.env.max_people, n_beams=cfg.lidar.n_beams,
             lidar_noise=cfg.lidar.noise, repelled_by_robot=cfg.people.repelled_by_robot,
+            target_repelled_by_robot=cfg.people.target_repelled_by_robot,
             perception=cfg.perception.enabled, obs_kind=cfg.obs.kind, resolution=cfg.obs.resolution,
             k_others=cfg.obs.k_others, oi_height=cfg.obs.oi_height, oi_width=cfg.obs.oi_width,
             plan_len=cfg.env.max_route_points + 4, backend=cfg.sim.backend,

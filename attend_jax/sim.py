@@ -245,7 +245,8 @@ def physics_step(key: jax.Array, state: EnvState, cmd: jax.Array, p: PhysicsPara
     desired = jnp.where(moving, ppl.desired_speed, 0.0)
     robot_vel = cmd[0] * jnp.stack([jnp.cos(pose[2]), jnp.sin(pose[2])])
     acc = social_force(ppl.pos, ppl.vel, gdir, desired, ppl.active, w.walls, w.wall_mask, state.discs,
-                       w.disc_mask, pose[:2], robot_vel, static.repelled_by_robot, p.social)
+                       w.disc_mask, pose[:2], robot_vel, static.repelled_by_robot, p.social,
+                       feels_robot=~slot0 | static.target_repelled_by_robot)
     held0 = scenarios.target_held(state.target)
     frozen = ~ppl.active | (slot0 & held0)
     vmax = sp.vmax_factor * ppl.desired_speed

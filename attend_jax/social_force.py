@@ -93,6 +93,7 @@ def social_force(
     robot_vel: jax.Array,
     robot_repels: bool | jax.Array,
     params: SocialForceParams,
+    feels_robot: jax.Array | None = None,
 ) -> jax.Array:
     """Social-force acceleration of every person in one env.
 
@@ -106,6 +107,7 @@ def social_force(
         robot_pos, robot_vel: (2,) float32 [m], [m/s].
         robot_repels: bool (static or traced) - the robot repels people like a person.
         params: :class:`SocialForceParams`.
+        feels_robot: optional (P,) bool - who of the people feels the robot's force (default: all).
 
     Returns:
         acc (P, 2) float32 [m/s^2]; zero rows for inactive people.
@@ -124,7 +126,9 @@ def social_force(
     e_b = jnp.broadcast_to(src_dir[None], r_ab.shape)
     grad_v = jax.grad(lambda r: jnp.sum(_ped_potential(r, step, e_b, params)))(r_ab)
     f_ab = -grad_v
-    pair_on = (active[:, None] & src_on[None, :]
+    feels = jnp.ones((n,), bool) if feels_robot is None else feels_robot
+    col_on = jnp.concatenate([jnp.ones((n, n), bool), feels[:, None]], axis=1)  # robot column: feelers only
+    pair_on = (active[:, None] & src_on[None, :] & col_on
                & ~jnp.eye(n, n + 1, dtype=bool)
                & (jnp.sum(r_ab * r_ab, axis=-1) >= _COINCIDENT_M**2))
     cosphi = jnp.cos(jnp.deg2rad(0.5 * params.fov_deg))

@@ -1,0 +1,165 @@
+"""A predictive, acceleration-limited attendant: the dynamic window approach (Fox, Burgard & Thrun 1997)
+adapted to attending.  A second non-learned baseline beside :mod:`attend_jax.baselines`, and the teacher
+that the learner imitates (``train.expert = dwa``).
+
+Every control period it scores a grid of candidate commands inside the *dynamic window* around the
+current command (``n_v`` x ``n_w`` accelerations up to ``acc_v`` / ``acc_w``), each held for a horizon of
+``horizon_steps`` periods, against constant-velocity predictions of the people, and returns the cheapest.
+Cost of one candidate (all terms summed over the horizon steps k = 1..H, time-weighted towards the end):
+
+- **position**: squared distance of the predicted robot to the predicted preferred spot of the user state
+  (walking / standing: beside the target, (-0.2, +-0.85) m in its frame of motion, on the side the robot
+  is nearer to: a little wider than the prior's lobes at +-0.7 m, see ``walk_side_m``; sitting: 1.3 m at +-45 deg in front; talking: 1.0 m at +-90 deg);
+- **heading**: walking / standing, |wrapped(robot yaw - target yaw)|; sitting / talking, the bearing of
+  the target from the robot (eqs. 3-4 in spirit);
+- **clearance**: a quadratic barrier when the disc clearance to a person (the target included, with its
+  own margin), a wall or a static disc falls below ``margin_m``, and an infeasibility cost when a
+  predicted pose overlaps one;
+- **visibility**: a penalty when the target's predicted position leaves the local-map window (the lost
+  rule);
+- **acceleration**: the reward's own terms (1)-(2) for the step from the current command.
+
+Inputs are privileged: the true positions and velocities of the people (from the env state) and the
+world's walls and discs (a map).  That is deliberate for a teacher ("learning by cheating", Chen et al.
+2019); the student sees only its observation.  The geometric attendant uses the detector's tracks.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from attend_jax.robot import unicycle_step, wrap_angle
+from attend_jax.types import EnvState
+from attend_jax.user_state import UserState
+
+
+@struct.dataclass
+class DWAParams:
+    """Knobs of the DWA attendant (static Python floats/ints; defaults tuned on env1, see docs/RESULTS.md)."""
+
+    n_v: int = struct.field(pytree_node=False, default=7)  # goal forward speeds, v_min .. v_max
+    n_w: int = struct.field(pytree_node=False, default=9)  # goal turn rates, -w_max .. w_max
+    horizon_steps: int = struct.field(pytree_node=False, default=12)  # periods a candidate is held (x dt)
+    acc_v: float = 1.5  # m/s^2, acceleration with which a candidate approaches its goal speed
+    acc_w: float = 3.0  # rad/s^2, the same for the turn rate
+    v_min: float = -0.3  # m/s, slowest (backwards) command allowed
+    w_pos: float = 1.0  # 1/m^2, position cost weight
+    w_heading: float = 0.3  # 1/rad, heading cost weight
+    w_clear: float = 40.0  # 1/m^2, clearance barrier weight
+    margin_m: float = 0.25  # m, disc clearance below which the barrier acts (others, walls, discs)
+    target_margin_m: float = 0.25  # m, the same for the target
+    w_collide: float = 1000.0  # cost of a predicted overlap (per step, time-discounted)
+    w_visible: float = 20.0  # cost per step of the target outside the window
+    w_acc: float = 0.3  # weight of the reward's acceleration terms (1)-(2)
+    walk_behind_m: float = 0.2  # m, the walking spot lies this far behind the target (prior lobe: 0.2)
+    # m, and this far to its side.  The prior's lobe is at 0.7 m, a disc clearance of only 0.15 m; the
+    # social force can shove the target that far sideways within one period, so the teacher keeps 0.30 m
+    walk_side_m: float = 0.85
+    lead_s: float = 0.3  # s, the walking spot leads the target by this much of its velocity
+    moving_mps: float = 0.3  # m/s, above this target speed its frame follows its velocity, else its body yaw
+
+
+DEFAULT_DWA = DWAParams()
+
+
+def _spots(state_id: jax.Array, p: DWAParams) -> tuple[jax.Array, jax.Array]:
+    walk = jnp.array([[-p.walk_behind_m, p.walk_side_m], [-p.walk_behind_m, -p.walk_side_m]])
+    c = 1.3 / jnp.sqrt(2.0)
+    sit = jnp.array([[c, c], [c, -c]])
+    talk = jnp.array([[0.0, 1.0], [0.0, -1.0]])
+    face = (state_id == UserState.SITTING) | (state_id == UserState.TALKING)
+    offs = jnp.where(state_id == UserState.SITTING, sit, jnp.where(state_id == UserState.TALKING, talk, walk))
+    return offs, face
+
+
+def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: jax.Array, dt: jax.Array,
+               robot_radius: jax.Array, person_radius: jax.Array, walls: jax.Array, wall_mask: jax.Array,
+               disc_mask: jax.Array, window_half_m: jax.Array, acc_t_thresh: jax.Array,
+               acc_r_thresh: jax.Array, p: DWAParams = DEFAULT_DWA) -> jax.Array:
+    """(2,) action in [-1, 1] for one env (see the module docstring)."""
+    pose = state.robot.pose
+    v0, w0 = state.robot.cmd[0], state.robot.cmd[1]
+    # candidate goal velocities over the whole velocity space; each is approached at the acceleration
+    # limits and then held, so the first command of every candidate lies inside the dynamic window
+    vg, wg = jnp.meshgrid(jnp.linspace(p.v_min, 1.0, p.n_v) * v_max, jnp.linspace(-1.0, 1.0, p.n_w) * w_max,
+                          indexing="ij")
+    vg = jnp.maximum(vg, p.v_min).reshape(-1)  # (K,) m/s, from v_min up to v_max
+    wg = wg.reshape(-1)  # (K,) rad/s
+    h = p.horizon_steps
+    t = dt * jnp.arange(1, h + 1, dtype=jnp.float32)  # (H,)
+    step_v, step_w = p.acc_v * dt, p.acc_w * dt
+    v, w = jnp.full_like(vg, v0), jnp.full_like(wg, w0)
+    x = jnp.broadcast_to(pose, (vg.shape[0], 3))
+    poses, first = [], None
+    for _ in range(h):
+        v = v + jnp.clip(vg - v, -step_v, step_v)
+        w = w + jnp.clip(wg - w, -step_w, step_w)
+        if first is None:
+            first = (v, w)
+        x = jax.vmap(unicycle_step, in_axes=(0, 0, None))(x, jnp.stack([v, w], -1), dt)
+        poses.append(x)
+    traj = jnp.stack(poses, axis=1)  # (K, H, 3)
+    vv, ww = first  # (K,) the command each candidate gives now
+    xy = traj[..., :2]
+    tw = t / t[-1]  # time weights, growing to 1 at the horizon
+
+    ppl = state.people
+    t_pos, t_vel = ppl.pos[0], ppl.vel[0]
+    t_speed = jnp.linalg.norm(t_vel)
+    # the walking frame follows the direction of motion (the body yaw jitters at waypoints)
+    t_yaw = jnp.where(t_speed > p.moving_mps, jnp.arctan2(t_vel[1], t_vel[0]), ppl.yaw[0])
+    offs, face = _spots(user_state, p)
+    lead = jnp.where(face, 0.0, p.lead_s)
+    c, s = jnp.cos(t_yaw), jnp.sin(t_yaw)
+    rot = jnp.array([[c, -s], [s, c]])
+    # the side is chosen once from the current pose (no chattering between the two lobes)
+    now_spots = t_pos + offs @ rot.T
+    side = jnp.argmin(jnp.linalg.norm(now_spots - pose[:2], axis=-1))
+    t_future = t_pos + t_vel * t[:, None]  # (H, 2)
+    spot = t_future + lead * t_vel + (offs[side] @ rot.T)  # (H, 2)
+    pos_cost = jnp.sum(tw * jnp.sum((xy - spot) ** 2, axis=-1), axis=-1)
+
+    to_t = t_future[None] - xy  # (K, H, 2)
+    bearing = wrap_angle(jnp.arctan2(to_t[..., 1], to_t[..., 0]) - traj[..., 2])
+    head_err = jnp.where(face, jnp.abs(bearing), jnp.abs(wrap_angle(traj[..., 2] - t_yaw)))
+    head_cost = jnp.sum(tw * head_err, axis=-1)
+
+    # people (target with its own margin), constant velocity
+    fut = ppl.pos[None] + ppl.vel[None] * t[:, None, None]  # (H, P, 2)
+    dp = jnp.linalg.norm(xy[:, :, None, :] - fut[None], axis=-1) - robot_radius - person_radius  # (K, H, P)
+    is_t = jnp.arange(ppl.pos.shape[0]) == 0
+    marg = jnp.where(is_t, p.target_margin_m, p.margin_m)
+    dp = jnp.where(ppl.active, dp, 1e3)
+    # walls and static discs
+    a, b = walls[:, :2], walls[:, 2:]
+    ab = b - a
+    rel = xy[:, :, None, :] - a  # (K, H, S, 2)
+    u = jnp.clip(jnp.sum(rel * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-9), 0.0, 1.0)
+    dwall = jnp.linalg.norm(rel - u[..., None] * ab, axis=-1) - robot_radius
+    dwall = jnp.where(wall_mask, dwall, 1e3)
+    discs = state.discs
+    ddisc = jnp.linalg.norm(xy[:, :, None, :] - discs[:, :2], axis=-1) - robot_radius - discs[:, 2]
+    ddisc = jnp.where(disc_mask, ddisc, 1e3)
+    clear = jnp.concatenate([dp, dwall, ddisc], axis=-1)  # (K, H, N)
+    margins = jnp.concatenate([marg, jnp.full(walls.shape[:1], p.margin_m), jnp.full(discs.shape[:1], p.margin_m)])
+    barrier = jnp.sum(jnp.maximum(margins - clear, 0.0) ** 2, axis=-1)  # (K, H)
+    overlap = jnp.any(clear < 0.0, axis=-1)
+    disc_t = 1.0 - 0.5 * tw  # a predicted overlap far ahead counts less (the prediction is crude)
+    safety = jnp.sum(p.w_clear * barrier + p.w_collide * disc_t * overlap, axis=-1)
+
+    # visibility: the target inside the window (robot frame)
+    cth, sth = jnp.cos(traj[..., 2]), jnp.sin(traj[..., 2])
+    bx = cth * to_t[..., 0] + sth * to_t[..., 1]
+    by = -sth * to_t[..., 0] + cth * to_t[..., 1]
+    out = jnp.maximum(jnp.abs(bx), jnp.abs(by)) > window_half_m
+    vis_cost = p.w_visible * jnp.sum(out, axis=-1)
+
+    acc_t = jnp.abs(vv - v0) / dt
+    acc_r = jnp.abs(ww - w0) / dt
+    acc_cost = p.w_acc * (jnp.maximum(acc_t - acc_t_thresh, 0.0) + jnp.maximum(acc_r - acc_r_thresh, 0.0))
+
+    cost = p.w_pos * pos_cost + p.w_heading * head_cost + safety + vis_cost + acc_cost
+    k = jnp.argmin(cost)
+    return jnp.stack([vv[k] / v_max, ww[k] / w_max])
