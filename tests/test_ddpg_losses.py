@@ -185,7 +185,7 @@ def test_bc_alpha_pulls_the_actor_toward_replayed_actions() -> None:
     update = losses.make_update(actor_apply, critic_apply, twin=False, policy_delay=1)
     obs = jnp.ones((8, 3), jnp.float32)
     target_a = jnp.full((8, 2), 0.5, jnp.float32)
-    batch = replay.Batch(obs=obs, action=target_a, reward=jnp.zeros(8), terminated=jnp.zeros(8, bool),
+    batch = replay.Batch(obs=obs, action=target_a, label=target_a, reward=jnp.zeros(8), terminated=jnp.zeros(8, bool),
                          next_obs=obs, mask=jnp.ones(8))
     actor_p = {"w": jnp.zeros((3, 2))}
     critic_p = {"c": jnp.float32(1.0)}

@@ -1,6 +1,6 @@
 """The ``train:`` section of a config: DDPG hyperparameters (paper Table II where it pins them).
 
-Static fields (they set shapes or program structure): seed, n_envs, batch_size, buffer_bytes,
+Static fields (they set shapes or program structure): seed, n_envs, batch_size, buffer_bytes, expert, expert_labels,
 steps_per_chunk, updates_per_step (sets the number of updates per chunk), twin_critics, policy_delay,
 network, loop and the bookkeeping counts.  The other floats are traced (``losses.HParams``) and can be
 swept in one vmapped program by ``scripts/sweep.py``.  Each chunk runs ``steps_per_chunk`` vmapped env
@@ -27,6 +27,11 @@ class TrainConfig:
     buffer_bytes: int = 2_000_000_000  # static: replay buffer budget in bytes (sets its capacity)
     learning_starts: int = 20_000  # transitions collected before the first update
     expert_steps: int = 0  # env steps (all envs) driven by the env's expert_action + OU noise (0 = off)
+    expert: str = "geometric"  # static: the env's expert for expert_steps / expert_labels: geometric | dwa
+    # static: store the expert's action at every visited state (also the actor's own, after expert_steps)
+    # and pull the actor toward it in the bc_alpha loss instead of toward the replayed action: DAgger-style
+    # labels (Ross et al. 2011) inside TD3+BC; needs bc_alpha > 0 to act
+    expert_labels: bool = False
     steps_per_chunk: int = 16  # env steps per env between host syncs (one jitted chunk)
     updates_per_step: float = 0.25  # update-to-data ratio: gradient updates per vmapped env step
     ou_theta: float = 0.15  # 1/step, Ornstein-Uhlenbeck mean reversion
@@ -36,7 +41,8 @@ class TrainConfig:
     target_noise_clip: float = 0.5  # TD3: clip of the smoothing noise
     policy_delay: int = 1  # TD3: critic updates per actor update (1 = DDPG)
     preact_l2: float = 0.0  # actor-loss weight of mean(atanh(a)^2), against tanh saturation (0 = off)
-    bc_alpha: float = 0.0  # TD3+BC actor loss: -alpha Q/mean|Q| + |a - a_replay|^2 (0 = plain DDPG)
+    bc_alpha: float = 0.0  # TD3+BC actor loss: -alpha Q/mean|Q| + |a - a_label|^2 (0 = plain DDPG); the label
+    # is the replayed action, or the expert's with expert_labels
     checkpoint_every_chunks: int = 50  # chunks between orbax checkpoints
     log_every_chunks: int = 5  # chunks between JSONL/TensorBoard log lines
     network: str = "conv_small"  # static: architecture name (agents/ddpg/networks.py; "mlp" for lid)

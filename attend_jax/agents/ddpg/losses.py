@@ -44,7 +44,7 @@ class HParams:
     target_noise: jax.Array  # TD3 target smoothing std, action units (0 = off)
     target_noise_clip: jax.Array  # TD3 smoothing clip, action units
     preact_l2: jax.Array  # weight of mean(atanh(a)^2) in the actor loss: keeps tanh out of saturation (0 = off)
-    bc_alpha: jax.Array  # TD3+BC (Fujimoto & Gu 2021): > 0 gives -alpha Q / mean|Q| + |a - a_replay|^2 (0 = DDPG)
+    bc_alpha: jax.Array  # TD3+BC (Fujimoto & Gu 2021): > 0 gives -alpha Q / mean|Q| + |a - label|^2 (0 = DDPG)
 
 
 HPARAM_FIELDS = tuple(HParams.__dataclass_fields__)
@@ -131,10 +131,10 @@ def make_update(
             z = jnp.arctanh(jnp.clip(a, -0.999, 0.999))
             reg = hp.preact_l2 * jnp.sum(w * jnp.mean(z * z, axis=-1)) / wsum
             q_term = -jnp.sum(w * q) / wsum
-            # TD3+BC: scale Q by alpha / mean|Q| and pull the actor toward the replayed actions (which the
-            # expert warm-up filled with demonstrations); alpha = 0 leaves plain DDPG
+            # TD3+BC: scale Q by alpha / mean|Q| and pull the actor toward the labels (the replayed actions,
+            # or the expert's action at the state with train.expert_labels); alpha = 0 leaves plain DDPG
             lam = hp.bc_alpha / jax.lax.stop_gradient(jnp.maximum(jnp.sum(w * jnp.abs(q)) / wsum, 1e-6))
-            bc = jnp.sum(w * jnp.sum((a - batch.action) ** 2, axis=-1)) / wsum
+            bc = jnp.sum(w * jnp.sum((a - batch.label) ** 2, axis=-1)) / wsum
             bc_loss = lam * q_term + bc
             return jnp.where(hp.bc_alpha > 0, bc_loss, q_term) + reg
 

@@ -36,6 +36,7 @@ OBS_QUANT_MAX: dict[str, float | None] = {"ldm": math.sqrt(2.0), "lm": 1.0, "oi"
 class Replay:
     obs: jax.Array  # (T, E, *obs_shape) uint8 (maps) or float32 (lid)
     action: jax.Array  # (T, E, A) float32 in [-1, 1]
+    label: jax.Array  # (T, E, A) float32 the action the BC term imitates (the expert's, or the action)
     reward: jax.Array  # (T, E) float32
     terminated: jax.Array  # (T, E) bool, the transition ended in a terminal state (no bootstrap)
     valid: jax.Array  # (T, E) bool, a transition starts at this row
@@ -47,6 +48,7 @@ class Replay:
 class Batch:
     obs: jax.Array  # (B, *obs_shape) float32
     action: jax.Array  # (B, A) float32
+    label: jax.Array  # (B, A) float32
     reward: jax.Array  # (B,) float32
     terminated: jax.Array  # (B,) bool
     next_obs: jax.Array  # (B, *obs_shape) float32
@@ -58,8 +60,8 @@ def storage_dtype(obs_kind: str) -> jnp.dtype:
 
 
 def row_bytes(obs_shape: tuple[int, ...], obs_kind: str, action_size: int) -> int:
-    """Bytes one ring row occupies (obs + action + reward + terminated + valid)."""
-    return math.prod(obs_shape) * storage_dtype(obs_kind).itemsize + 4 * action_size + 4 + 1 + 1
+    """Bytes one ring row occupies (obs + action + label + reward + terminated + valid)."""
+    return math.prod(obs_shape) * storage_dtype(obs_kind).itemsize + 8 * action_size + 4 + 1 + 1
 
 
 def rows_per_env(
@@ -91,6 +93,7 @@ def init(rows: int, first_obs: jax.Array, obs_kind: str, action_size: int) -> Re
     return Replay(
         obs=obs,
         action=jnp.zeros((rows, e, action_size), jnp.float32),
+        label=jnp.zeros((rows, e, action_size), jnp.float32),
         reward=jnp.zeros((rows, e), jnp.float32),
         terminated=jnp.zeros((rows, e), bool),
         valid=jnp.zeros((rows, e), bool),
@@ -108,12 +111,14 @@ def add(
     next_obs: jax.Array,
     obs_after: jax.Array,
     obs_kind: str,
+    label: jax.Array | None = None,
 ) -> Replay:
     """Record one vmapped env step.
 
     action (E, A), reward (E,), terminated (E,), done = terminated | truncated (E,);
     next_obs (E, *obs): the transition's next observation (``final_observation`` where done);
-    obs_after (E, *obs): what the env returned (the reset observation where done).
+    obs_after (E, *obs): what the env returned (the reset observation where done);
+    label (E, A): the action the BC term imitates (default: ``action``).
     """
     rows = buf.obs.shape[0]
     cols = jnp.arange(buf.ptr.shape[0])
@@ -129,6 +134,7 @@ def add(
     return Replay(
         obs=obs,
         action=buf.action.at[p, cols].set(action),
+        label=buf.label.at[p, cols].set(action if label is None else label),
         reward=buf.reward.at[p, cols].set(reward),
         terminated=buf.terminated.at[p, cols].set(terminated),
         valid=valid,
@@ -148,6 +154,7 @@ def sample(buf: Replay, key: jax.Array, batch_size: int, obs_kind: str) -> Batch
     return Batch(
         obs=dequantise(buf.obs[t, e], obs_kind),
         action=buf.action[t, e],
+        label=buf.label[t, e],
         reward=buf.reward[t, e],
         terminated=buf.terminated[t, e],
         next_obs=dequantise(buf.obs[t1, e], obs_kind),

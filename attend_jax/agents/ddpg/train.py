@@ -122,12 +122,16 @@ class Learner:
         # Ornstein-Uhlenbeck with dt = 1 step, independent per env and per action dimension.
         noise = ts.noise - hp.ou_theta * ts.noise + hp.ou_sigma * jax.random.normal(k_noise, (e, a_dim))
         mean = self.actor.apply(ts.nets.actor, ts.obs)
+        tc = self.cfg.train
         expert = getattr(self.env, "expert_action", None)
-        if expert is not None and self.cfg.train.expert_steps > 0:
+        label = None
+        if expert is not None and (tc.expert_steps > 0 or tc.expert_labels):
+            a_exp = jax.vmap(lambda s, p: expert(s, p, tc.expert), in_axes=(0, None))(ts.env_state, ts.env_params)
             # demonstration warm-up: the env's non-learned expert (plus the same OU noise) drives the first
             # expert_steps env steps, so the replay starts with transitions that attend the target
-            a_exp = jax.vmap(expert, in_axes=(0, None))(ts.env_state, ts.env_params)
-            mean = jnp.where(ts.steps * e < self.cfg.train.expert_steps, a_exp, mean)
+            mean = jnp.where(ts.steps * e < tc.expert_steps, a_exp, mean)
+            # DAgger-style labels: what the expert would do here, also in states the actor drove into
+            label = a_exp if tc.expert_labels else None
         action = jnp.clip(mean + noise, -1.0, 1.0)
         # the real env's step_batch resets only the envs that are done (vmap(step) resets every env)
         batch_step = getattr(self.env, "step_batch", None) or jax.vmap(self.env.step, in_axes=(0, 0, 0, None))
@@ -137,7 +141,7 @@ class Learner:
         next_obs = jnp.where(
             done.reshape((e,) + (1,) * (obs.ndim - 1)), info["final_observation"], obs
         )  # the transition's s' is the pre-reset observation
-        buffer = replay.add(ts.buffer, action, reward, term, done, next_obs, obs, self.obs_kind)
+        buffer = replay.add(ts.buffer, action, reward, term, done, next_obs, obs, self.obs_kind, label)
         ep_ret = ts.ep_return + reward
         donef = done.astype(jnp.float32)
         stats = {
@@ -241,6 +245,12 @@ def make_learner(cfg: Any, env: Any, n_runs: int = 1) -> Learner:
         raise TrainError("train.n_envs, train.batch_size and train.steps_per_chunk must be >= 1")
     if tc.policy_delay < 1:
         raise TrainError(f"train.policy_delay must be >= 1, got {tc.policy_delay}")
+    if tc.expert not in ("geometric", "dwa"):
+        raise TrainError(f"train.expert: unknown {tc.expert!r} (geometric | dwa)")
+    if tc.expert_labels and tc.bc_alpha <= 0:
+        raise TrainError("train.expert_labels needs train.bc_alpha > 0 (the labels only enter the BC term)")
+    if (tc.expert_labels or tc.expert_steps > 0) and getattr(env, "expert_action", None) is None:
+        raise TrainError("train.expert_steps / train.expert_labels: this env has no expert_action")
     if tc.updates_per_step < 0:
         raise TrainError(f"train.updates_per_step must be >= 0, got {tc.updates_per_step}")
     kind = env.obs_kind
