@@ -337,7 +337,7 @@ def geometric_batch_policy(env: AttendEnv, params: EnvParams, smooth: bool = Fal
 
 
 #: baselines that ``--policy`` accepts by name (everything else is an exported-policy directory)
-BASELINES = ("geometric", "geometric_smooth")
+BASELINES = ("geometric", "geometric_smooth", "dwa")
 
 
 def protocol_config(policy: str, config: str | None = None, scenario: str | None = None,
@@ -373,6 +373,10 @@ def protocol_config(policy: str, config: str | None = None, scenario: str | None
 def batch_policy_for(policy: str, env: AttendEnv, params: EnvParams) -> BatchPolicy:
     """A :data:`BatchPolicy` for a baseline name or an exported-policy directory (the exported actor is
     checked against the numpy forward pass on the first four cases' reset observations)."""
+    if policy == "dwa":
+        from attend_jax.rollout import make_policy
+
+        return jax.vmap(make_policy("dwa", env, params))
     if policy in BASELINES:
         return geometric_batch_policy(env, params, smooth=policy == "geometric_smooth")
     meta, apply = exported_actor(policy)

@@ -16,8 +16,10 @@ from attend_jax.user_state import UserState
 
 
 def make_policy(policy: str, env: AttendEnv, params: EnvParams) -> Any:
-    """``geometric`` or a directory with an exported policy -> fn(obs, state) -> action (2,)."""
+    """``geometric``, ``dwa`` or a directory with an exported policy -> fn(obs, state) -> action (2,)."""
     phys = params.physics
+    if policy == "dwa":
+        return jax.jit(lambda obs, state: env.expert_action(state, params, "dwa"))
     if policy == "geometric":
         scen = env.static.scenario
         fixed = {"walk": UserState.WALKING, "stand": UserState.STANDING, "sit": UserState.SITTING,

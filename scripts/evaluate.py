@@ -5,8 +5,9 @@
 
 Case i = seed i, all cases vmapped, one episode each (definitions: attend_jax/evaluation.py).  ``--policy``
 is an exported-policy directory (policy.json + policy.npz) or a baseline name: ``geometric`` (the
-non-learned attendant of attend_jax/baselines.py) or ``geometric_smooth`` (the same, rate-limited to the
-reward's acceleration thresholds).  The config is ``--config``, else configs/<policy's user state>.yaml,
+non-learned attendant of attend_jax/baselines.py), ``geometric_smooth`` (the same, rate-limited to the
+reward's acceleration thresholds) or ``dwa`` (the predictive, acceleration-limited attendant of
+attend_jax/dwa.py, the learner's teacher).  The config is ``--config``, else configs/<policy's user state>.yaml,
 else configs/walk.yaml; ``--scenario`` overrides its user state; the world defaults to the config's
 env.test_world (env2).  Prints the case list's version, then the report (a table, or JSON with --json);
 compile and run times go to stderr.
@@ -30,7 +31,7 @@ def _fmt(x: object) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--policy", default="geometric", help="exported-policy dir, 'geometric' or 'geometric_smooth'")
+    ap.add_argument("--policy", default="geometric", help="exported-policy dir, 'geometric', 'geometric_smooth' or 'dwa'")
     ap.add_argument("--world", default=None, help="world file (default: the config's env.test_world)")
     ap.add_argument("--trials", type=int, default=500)
     ap.add_argument("--config", default=None)

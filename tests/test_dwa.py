@@ -1,0 +1,86 @@
+"""The DWA attendant (attend_jax.dwa): limits, wall avoidance, following, and the learner's expert labels."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from attend_jax.config import load_config
+from attend_jax.dwa import DWAParams
+from attend_jax.env import make_env
+
+
+@functools.cache
+def _env(crowd: int = 0):
+    sets = ["obs.kind=lid", f"env.crowd_min={crowd}", f"env.crowd_max={crowd}", "lidar.noise=false",
+            "perception.enabled=false"]
+    cfg = load_config("configs/walk.yaml", sets)
+    env, params = make_env(cfg)
+    return env, params, jax.jit(env.reset), jax.jit(env._step_core), jax.jit(
+        lambda s, p: env.expert_action(s, p, "dwa"))
+
+
+def test_first_command_inside_dynamic_window() -> None:
+    env, params, reset, _, expert = _env()
+    _, st = reset(jax.random.key(0), params)
+    d = DWAParams()
+    for cmd in ([0.0, 0.0], [0.6, 0.5], [1.2, -1.5]):
+        s = st.replace(robot=st.robot.replace(cmd=jnp.asarray(cmd, jnp.float32)))
+        a = np.asarray(expert(s, params))
+        rp = params.physics.robot
+        v, w = a[0] * float(rp.v_max), a[1] * float(rp.w_max)
+        dt = float(params.physics.sim.dt)
+        assert np.all(np.abs(a) <= 1.0 + 1e-6)
+        assert abs(v - cmd[0]) <= d.acc_v * dt + 1e-5
+        assert abs(w - cmd[1]) <= d.acc_w * dt + 1e-5
+
+
+def test_does_not_drive_into_a_wall() -> None:
+    # the robot 0.6 m from the outer wall (x = 0), facing it at speed, target beside it: it must brake
+    env, params, reset, step, expert = _env()
+    _, st = reset(jax.random.key(1), params)
+    pose = jnp.array([0.6, 10.0, jnp.pi], jnp.float32)
+    ppl = st.people.replace(pos=st.people.pos.at[0].set(jnp.array([1.2, 10.8])),
+                            vel=st.people.vel.at[0].set(jnp.zeros(2)))
+    st = st.replace(robot=st.robot.replace(pose=pose, cmd=jnp.array([1.0, 0.0], jnp.float32)), people=ppl)
+    a = np.asarray(expert(st, params))
+    assert a[0] * float(params.physics.robot.v_max) < 1.0 - 1e-3  # decelerates
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_follows_a_walking_target_without_crowd(seed: int) -> None:
+    # no crowd: over 15 s the DWA keeps the target (no lost) and never touches it or a wall, and spends most
+    # steps within 0.6 m of its side spot
+    env, params, reset, step, expert = _env()
+    key = jax.random.key(seed)
+    _, st = reset(key, params)
+    dist = []
+    for t in range(150):
+        a = expert(st, params)
+        _, st, _, term, _, info, _ = step(jax.random.fold_in(key, t + 1), st, a, params)
+        assert not bool(info["collision"]) and not bool(info["lost"]), t
+        if bool(term):
+            break
+        dist.append(float(np.linalg.norm(np.asarray(st.robot.pose[:2] - st.people.pos[0]))))
+    print(np.percentile(dist, [10, 50, 90]))
+    assert np.median(dist) < 1.3
+
+
+def test_social_force_target_switch() -> None:
+    from attend_jax.social_force import SocialForceParams, social_force
+
+    pos = jnp.array([[0.0, 0.0], [3.0, 0.0]], jnp.float32)
+    z = jnp.zeros((2, 2), jnp.float32)
+    args = (pos, z, jnp.array([[1.0, 0.0], [1.0, 0.0]]), jnp.zeros(2), jnp.ones(2, bool), jnp.zeros((1, 4)),
+            jnp.zeros(1, bool), jnp.zeros((1, 3)), jnp.zeros(1, bool))
+    robot = (jnp.array([0.0, 0.6]), jnp.zeros(2))  # beside the target, far from the other
+    all_feel = social_force(*args, *robot, True, SocialForceParams())
+    no_target = social_force(*args, *robot, True, SocialForceParams(), feels_robot=jnp.array([False, True]))
+    no_robot = social_force(*args, *robot, False, SocialForceParams())
+    assert float(jnp.linalg.norm(all_feel[0] - no_robot[0])) > 0.5  # the robot pushes the target
+    np.testing.assert_allclose(np.asarray(no_target[0]), np.asarray(no_robot[0]), atol=1e-7)
+    np.testing.assert_allclose(np.asarray(no_target[1]), np.asarray(all_feel[1]), atol=1e-7)
