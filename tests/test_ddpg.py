@@ -127,3 +127,27 @@ def test_nan_guard_stops_and_keeps_last_good_checkpoint(tmp_path):
         tr.train(cfg, tmp_path / "run", env_factory=factory, progress=False)
     ts = tr.load_checkpoint(cfg, tmp_path / "run", factory)
     assert bool(tr.params_finite(ts.nets))
+
+
+def test_init_actor_loads_exported_weights(tmp_path):
+    factory = make_stub_factory((6,), episode_len=7, terminal_prob=0.05)
+    base = _cfg("train.total_env_steps=80", *EXT)
+    tr.train(base, tmp_path / "a", env_factory=factory, progress=False)
+    # a run initialised from a's export starts with exactly those weights (actor and its target)
+    learner = tr.make_learner(base, factory(base)[0])
+    ts = jax.jit(learner.init)(jax.random.PRNGKey(1), factory(base)[1], tr.losses.hparams_from_config(base.train))
+    ts = tr._with_initial_actor(ts, str(tmp_path / "a"), learner.env, base.train.network)
+    exported = np.load(tmp_path / "a" / "policy.npz")
+    flat = {"/".join(str(getattr(k, "key", k)) for k in path): np.asarray(v)
+            for path, v in jax.tree_util.tree_flatten_with_path(ts.nets.actor)[0]}
+    assert set(flat) == set(exported.files)
+    for k in exported.files:
+        np.testing.assert_array_equal(flat[k], exported[k])
+    for x, y in zip(jax.tree.leaves(ts.nets.actor), jax.tree.leaves(ts.nets.actor_target), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    # and the training entry point accepts it; a wrong directory is a one-line TrainError
+    tr.train(_cfg("train.total_env_steps=80", *EXT, f"train.init_actor={tmp_path / 'a'}"), tmp_path / "b",
+             env_factory=factory, progress=False)
+    with pytest.raises(tr.TrainError, match="init_actor: .* has no policy.json"):
+        tr.train(_cfg("train.total_env_steps=80", *EXT, f"train.init_actor={tmp_path / 'nothing'}"),
+                 tmp_path / "c", env_factory=factory, progress=False)

@@ -32,6 +32,9 @@ class TrainConfig:
     # and pull the actor toward it in the bc_alpha loss instead of toward the replayed action: DAgger-style
     # labels (Ross et al. 2011) inside TD3+BC; needs bc_alpha > 0 to act
     expert_labels: bool = False
+    # exported policy directory (policy.npz + policy.json of the same network and observation, e.g. a DAgger
+    # student from scripts/train_dagger.py) whose weights initialise the actor and its target ("" = random)
+    init_actor: str = ""
     steps_per_chunk: int = 16  # env steps per env between host syncs (one jitted chunk)
     updates_per_step: float = 0.25  # update-to-data ratio: gradient updates per vmapped env step
     ou_theta: float = 0.15  # 1/step, Ornstein-Uhlenbeck mean reversion

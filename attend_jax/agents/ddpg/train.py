@@ -440,6 +440,8 @@ def train(
         ts = mgr.restore(mgr.latest_step(), args=ocp.args.StandardRestore(abstract))
     else:
         ts = init(jax.random.PRNGKey(tc.seed), env_params, hparams)
+        if tc.init_actor:
+            ts = _with_initial_actor(ts, tc.init_actor, env, tc.network)
 
     e = tc.n_envs
     chunk_steps = tc.steps_per_chunk * e
@@ -546,6 +548,28 @@ def train(
         "policy": str(out / "policy.npz"),
         "replay_rows_per_env": learner.rows,
     }
+
+
+def _with_initial_actor(ts: TrainState, policy_dir: str, env: Any, network: str) -> TrainState:
+    """``ts`` with the actor, its target and a fresh actor optimiser state from an exported policy."""
+    from attend_jax.evaluation import _unflatten
+    from attend_jax.export import load_policy
+
+    p = Path(policy_dir)
+    if not (p / "policy.json").is_file():
+        raise TrainError(f"train.init_actor: {p} has no policy.json")
+    meta, arrays = load_policy(p)
+    if meta.get("network") != network or tuple(meta["input"]["shape"]) != tuple(env.observation_shape):
+        raise TrainError(f"train.init_actor: {p} is a {meta.get('network')} actor for input "
+                         f"{tuple(meta['input']['shape'])}, this run needs {network} for {tuple(env.observation_shape)}")
+    loaded = _unflatten(arrays)
+    if jax.tree.structure(loaded) != jax.tree.structure(ts.nets.actor) or any(
+            a.shape != b.shape for a, b in zip(jax.tree.leaves(loaded), jax.tree.leaves(ts.nets.actor))):
+        raise TrainError(f"train.init_actor: {p}/policy.npz does not match the actor's parameter shapes")
+    actor = jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), loaded)
+    nets = ts.nets.replace(actor=actor, actor_target=jax.tree.map(jnp.array, actor),
+                           actor_opt=losses.ADAM.init(actor))
+    return ts.replace(nets=nets)
 
 
 def load_checkpoint(
