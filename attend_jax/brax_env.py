@@ -73,7 +73,9 @@ class BraxAttendEnv(Env):
         obs, st, reward, terminated, truncated, info = self._env.step(k_step, state.pipeline_state, action,
                                                                       self._params)
         f = jnp.float32
-        metrics = {"success": info["success"].astype(f), "collision": info["collision"].astype(f),
+        # keep metric keys a wrapper added at reset (brax's EvalWrapper adds "reward"): a scan carry must
+        # keep its structure
+        metrics = {**state.metrics, "success": info["success"].astype(f), "collision": info["collision"].astype(f),
                    "lost": info["lost"].astype(f)}
         new_info = dict(state.info)
         new_info.update(rng=k_next, truncation=truncated.astype(f),

@@ -221,23 +221,6 @@ def export_brax_policy(out_dir: str | Path, algo: str, params: Sequence[Any], cf
 
 
 # -- training --------------------------------------------------------------------------------------------------
-def _keep_metrics_env(env: Any) -> Any:
-    """``env`` behind a wrapper whose ``step`` keeps metric keys the incoming state carries.
-
-    brax's ``EvalWrapper`` (used by both trainers' evaluators) adds ``metrics["reward"]`` at reset, and
-    :meth:`attend_jax.brax_env.BraxAttendEnv.step` returns a fresh 3-key metrics dict, so the scan over
-    ``EpisodeWrapper``'s action repeat fails (carry structure differs).  Merging the incoming metrics keeps
-    the structure; the fix belongs in BraxAttendEnv.step (``{**state.metrics, ...}``)."""
-    from brax.envs.base import Wrapper
-
-    class KeepMetrics(Wrapper):
-        def step(self, state: Any, action: jax.Array) -> Any:
-            nstate = self.env.step(state, action)
-            return nstate.replace(metrics={**state.metrics, **nstate.metrics})
-
-    return KeepMetrics(env)
-
-
 @contextmanager
 def _compile_clock() -> Iterator[list[float]]:
     """Accumulates jax's compile-phase durations (trace + lowering + XLA compile) [s] into ``out[0]``."""
@@ -300,7 +283,7 @@ def train_brax(algo: Literal["sac", "ppo"], cfg: Config, out_dir: str | Path, nu
     out.mkdir(parents=True, exist_ok=True)
     save_config(cfg, out / "config.yaml")
     env, params = make_env(cfg)
-    benv = _keep_metrics_env(BraxAttendEnv(env, params))
+    benv = BraxAttendEnv(env, params)
     s = dataclasses.asdict(settings)
     if algo == "sac":  # brax allocates the whole replay buffer up front; more than the run fills is waste
         s["max_replay_size"] = min(s["max_replay_size"], int(num_timesteps))
