@@ -1,0 +1,43 @@
+{
+ "dagger": {
+  "iterations": 70,
+  "rollout_steps": 64,
+  "updates_per_iter": 800,
+  "dataset_size": 300000,
+  "beta0": 1.0,
+  "beta_decay": 0.9,
+  "lr": 0.001
+ },
+ "train": {
+  "seed": 0,
+  "n_envs": 256,
+  "total_env_steps": 2000000,
+  "batch_size": 256,
+  "gamma": 0.99,
+  "tau": 0.005,
+  "actor_lr": 0.0001,
+  "critic_lr": 0.001,
+  "grad_clip": 10.0,
+  "buffer_bytes": 2000000000,
+  "learning_starts": 20000,
+  "expert_steps": 0,
+  "expert": "dwa",
+  "expert_labels": false,
+  "init_actor": "",
+  "steps_per_chunk": 16,
+  "updates_per_step": 0.25,
+  "ou_theta": 0.15,
+  "ou_sigma": 0.3,
+  "twin_critics": false,
+  "target_noise": 0.0,
+  "target_noise_clip": 0.5,
+  "policy_delay": 1,
+  "preact_l2": 0.0,
+  "bc_alpha": 0.0,
+  "checkpoint_every_chunks": 50,
+  "log_every_chunks": 5,
+  "network": "conv_small",
+  "loop": "scan",
+  "keep_checkpoints": 2
+ }
+}
