@@ -77,8 +77,13 @@ def _spots(state_id: jax.Array, p: DWAParams) -> tuple[jax.Array, jax.Array]:
 def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: jax.Array, dt: jax.Array,
                robot_radius: jax.Array, person_radius: jax.Array, walls: jax.Array, wall_mask: jax.Array,
                disc_mask: jax.Array, window_half_m: jax.Array, acc_t_thresh: jax.Array,
-               acc_r_thresh: jax.Array, p: DWAParams = DEFAULT_DWA) -> jax.Array:
-    """(2,) action in [-1, 1] for one env (see the module docstring)."""
+               acc_r_thresh: jax.Array, p: DWAParams = DEFAULT_DWA, goal_velocity: bool = False) -> jax.Array:
+    """(2,) action in [-1, 1] for one env (see the module docstring).
+
+    ``goal_velocity`` (static): return the chosen candidate's goal velocity instead of its first command.
+    The first command is acceleration-limited, so it depends on the current command, which a memoryless
+    student cannot observe.  The goal velocity depends mostly on the scene, so it is the label such a student
+    can learn."""
     pose = state.robot.pose
     v0, w0 = state.robot.cmd[0], state.robot.cmd[1]
     # candidate goal velocities over the whole velocity space; each is approached at the acceleration
@@ -162,4 +167,6 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
 
     cost = p.w_pos * pos_cost + p.w_heading * head_cost + safety + vis_cost + acc_cost
     k = jnp.argmin(cost)
+    if goal_velocity:
+        return jnp.stack([vg[k] / v_max, wg[k] / w_max])
     return jnp.stack([vv[k] / v_max, ww[k] / w_max])

@@ -133,7 +133,8 @@ class AttendEnv:
     def expert_action(self, state: EnvState, params: EnvParams, kind: str = "geometric") -> jax.Array:
         """(2,) action of a non-learned attendant for this scenario's user state (``combined``: the true
         state), e.g. for demonstrations or expert labels of a learner.  ``kind`` (static):
-        ``geometric`` (:mod:`attend_jax.baselines`) or ``dwa`` (:mod:`attend_jax.dwa`)."""
+        ``geometric`` (:mod:`attend_jax.baselines`), ``dwa`` (:mod:`attend_jax.dwa`) or ``dwa_goal`` (the DWA's
+        chosen goal velocity instead of its acceleration-limited first command: a label for students)."""
         from attend_jax.user_state import NAME_TO_STATE
 
         scen = self.static.scenario
@@ -143,15 +144,15 @@ class AttendEnv:
             from attend_jax.baselines import geometric_action
 
             return geometric_action(state, us, rp.v_max, rp.w_max, self.static.n_beams)
-        if kind == "dwa":
+        if kind in ("dwa", "dwa_goal"):
             from attend_jax.dwa import dwa_action
 
             ph, rw = params.physics, params.reward
             w = ph.world
             return dwa_action(state, us, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
                               w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.window_m, rw.acc_t_thresh,
-                              rw.acc_r_thresh)
-        raise ValueError(f"expert kind: unknown {kind!r} (geometric | dwa)")
+                              rw.acc_r_thresh, goal_velocity=kind == "dwa_goal")
+        raise ValueError(f"expert kind: unknown {kind!r} (geometric | dwa | dwa_goal)")
 
     # -- API -----------------------------------------------------------------------------------------------
     def reset(self, key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:

@@ -2,7 +2,7 @@
 
     python scripts/train_dagger.py --config configs/walk.yaml [--out DIR] [--set section.key=value ...]
         [--iterations 30] [--rollout-steps 64] [--updates-per-iter 400] [--dataset-size 200000]
-        [--beta0 1.0] [--beta-decay 0.85] [--lr 1e-3]
+        [--beta0 1.0] [--beta-decay 0.85] [--lr 1e-3] [--label dwa_goal]
 
 Uses the config's train.n_envs, train.batch_size, train.network, train.seed, train.expert (default dwa
 here) and eval.train_trials.  Writes DIR (default runs/<config>_dagger): log.jsonl (one line per
@@ -37,6 +37,8 @@ def main() -> None:
     ap.add_argument("--beta0", type=float, default=d.beta0, help="teacher-drives probability, iteration 0")
     ap.add_argument("--beta-decay", type=float, default=d.beta_decay, help="per-iteration factor on beta")
     ap.add_argument("--lr", type=float, default=d.lr, help="Adam learning rate")
+    ap.add_argument("--label", default=d.label, help="what the student imitates: '' (the teacher's action) or "
+                    "dwa_goal (the DWA's goal velocity)")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args()
 
@@ -47,7 +49,7 @@ def main() -> None:
         cfg = load_config(args.config, ["train.expert=dwa", *args.set])
         s = DaggerSettings(iterations=args.iterations, rollout_steps=args.rollout_steps,
                            updates_per_iter=args.updates_per_iter, dataset_size=args.dataset_size,
-                           beta0=args.beta0, beta_decay=args.beta_decay, lr=args.lr)
+                           beta0=args.beta0, beta_decay=args.beta_decay, lr=args.lr, label=args.label)
         out = args.out or str(Path("runs") / f"{Path(args.config).stem}_dagger")
         print(json.dumps(train_dagger(cfg, out, s, progress=not args.no_progress), default=str))
 

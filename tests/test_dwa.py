@@ -84,3 +84,19 @@ def test_social_force_target_switch() -> None:
     assert float(jnp.linalg.norm(all_feel[0] - no_robot[0])) > 0.5  # the robot pushes the target
     np.testing.assert_allclose(np.asarray(no_target[0]), np.asarray(no_robot[0]), atol=1e-7)
     np.testing.assert_allclose(np.asarray(no_target[1]), np.asarray(all_feel[1]), atol=1e-7)
+
+
+def test_goal_velocity_label_is_where_the_first_command_heads() -> None:
+    env, params, reset, _, expert = _env()
+    goal = jax.jit(lambda s, p: env.expert_action(s, p, "dwa_goal"))
+    rp, dt, d = params.physics.robot, float(params.physics.sim.dt), DWAParams()
+    scale = np.array([float(rp.v_max), float(rp.w_max)])
+    for seed in range(3):
+        _, st = reset(jax.random.key(seed), params)
+        for cmd in ([0.0, 0.0], [0.9, 0.6]):
+            s = st.replace(robot=st.robot.replace(cmd=jnp.asarray(cmd, jnp.float32)))
+            first = np.asarray(expert(s, params)) * scale
+            g = np.asarray(goal(s, params)) * scale
+            # the first command is the goal velocity approached at the acceleration limits
+            step = np.array([d.acc_v, d.acc_w]) * dt
+            np.testing.assert_allclose(first, np.asarray(cmd) + np.clip(g - np.asarray(cmd), -step, step), atol=1e-5)

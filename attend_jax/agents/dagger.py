@@ -53,6 +53,9 @@ class DaggerSettings:
     beta0: float = 1.0  # probability the teacher drives, first iteration
     beta_decay: float = 0.85  # per iteration
     lr: float = 1.0e-3  # Adam learning rate of the student
+    # what the student imitates: "" = the teacher's own action (train.expert); "dwa_goal" = the DWA's goal
+    # velocity, which a memoryless student can infer from its observation (see attend_jax.dwa)
+    label: str = ""
 
     def check(self) -> None:
         for name in ("iterations", "rollout_steps", "updates_per_iter", "dataset_size"):
@@ -60,6 +63,8 @@ class DaggerSettings:
                 raise TrainError(f"dagger {name} must be >= 1, got {getattr(self, name)}")
         if not 0.0 <= self.beta0 <= 1.0 or not 0.0 <= self.beta_decay <= 1.0:
             raise TrainError(f"dagger beta0 and beta_decay must lie in [0, 1], got {self.beta0}, {self.beta_decay}")
+        if self.label not in ("", "geometric", "dwa", "dwa_goal"):
+            raise TrainError(f"dagger label: unknown {self.label!r} ('' | geometric | dwa | dwa_goal)")
         if self.lr <= 0:
             raise TrainError(f"dagger lr must be > 0, got {self.lr}")
 
@@ -70,8 +75,8 @@ def train_dagger(cfg: Any, out_dir: str | Path, settings: DaggerSettings = Dagge
 
     settings.check()
     tc = cfg.train
-    if tc.expert not in ("geometric", "dwa"):
-        raise TrainError(f"train.expert: unknown {tc.expert!r} (geometric | dwa)")
+    if tc.expert not in ("geometric", "dwa", "dwa_goal"):
+        raise TrainError(f"train.expert: unknown {tc.expert!r} (geometric | dwa | dwa_goal)")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     env, params = make_env(cfg)
@@ -97,8 +102,8 @@ def train_dagger(cfg: Any, out_dir: str | Path, settings: DaggerSettings = Dagge
     data_obs = jnp.zeros((cap, *shape), replay.storage_dtype(kind))
     data_lab = jnp.zeros((cap, env.action_size), jnp.float32)
 
-    def expert(s: Any) -> jax.Array:
-        return jax.vmap(lambda si: env.expert_action(si, params, tc.expert))(s)
+    def expert(s: Any, kind: str = tc.expert) -> jax.Array:
+        return jax.vmap(lambda si: env.expert_action(si, params, kind))(s)
 
     @jax.jit
     def rollout(actor_p: Any, obs: jax.Array, st: Any, key: jax.Array, beta: jax.Array) -> tuple:
@@ -106,12 +111,13 @@ def train_dagger(cfg: Any, out_dir: str | Path, settings: DaggerSettings = Dagge
             obs, st = c
             k_mix, k_env = jax.random.split(k)
             a_exp = expert(st)
+            lab = expert(st, settings.label) if settings.label and settings.label != tc.expert else a_exp
             a_stu = actor.apply(actor_p, obs)
             use_exp = jax.random.uniform(k_mix, (e,)) < beta
             act = jnp.where(use_exp[:, None], a_exp, a_stu)
             nobs, nst, _, term, trunc, info = env.step_batch(env_keys(jax.random.key_data(k_env), e), st, act,
                                                              params)
-            rec = {"obs": replay.quantise(obs, kind), "label": a_exp, "done": term | trunc,
+            rec = {"obs": replay.quantise(obs, kind), "label": lab, "done": term | trunc,
                    **{o: info[o] & (term | trunc) for o in ("success", "collision", "lost")}}
             return (nobs, nst), rec
 

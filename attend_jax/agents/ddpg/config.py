@@ -27,7 +27,7 @@ class TrainConfig:
     buffer_bytes: int = 2_000_000_000  # static: replay buffer budget in bytes (sets its capacity)
     learning_starts: int = 20_000  # transitions collected before the first update
     expert_steps: int = 0  # env steps (all envs) driven by the env's expert_action + OU noise (0 = off)
-    expert: str = "geometric"  # static: the env's expert for expert_steps / expert_labels: geometric | dwa
+    expert: str = "geometric"  # static: the env's expert for expert_steps / expert_labels: geometric | dwa | dwa_goal
     # static: store the expert's action at every visited state (also the actor's own, after expert_steps)
     # and pull the actor toward it in the bc_alpha loss instead of toward the replayed action: DAgger-style
     # labels (Ross et al. 2011) inside TD3+BC; needs bc_alpha > 0 to act

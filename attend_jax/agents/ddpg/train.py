@@ -245,8 +245,8 @@ def make_learner(cfg: Any, env: Any, n_runs: int = 1) -> Learner:
         raise TrainError("train.n_envs, train.batch_size and train.steps_per_chunk must be >= 1")
     if tc.policy_delay < 1:
         raise TrainError(f"train.policy_delay must be >= 1, got {tc.policy_delay}")
-    if tc.expert not in ("geometric", "dwa"):
-        raise TrainError(f"train.expert: unknown {tc.expert!r} (geometric | dwa)")
+    if tc.expert not in ("geometric", "dwa", "dwa_goal"):
+        raise TrainError(f"train.expert: unknown {tc.expert!r} (geometric | dwa | dwa_goal)")
     if tc.expert_labels and tc.bc_alpha <= 0:
         raise TrainError("train.expert_labels needs train.bc_alpha > 0 (the labels only enter the BC term)")
     if (tc.expert_labels or tc.expert_steps > 0) and getattr(env, "expert_action", None) is None:
