@@ -126,6 +126,28 @@ def others_geometry(state: EnvState, robot_radius: jax.Array, person_radius: jax
     return d, d - robot_radius - person_radius, state.people.active[1:]
 
 
+#: what a collision was with (``collision_with`` per case; a step touching several counts the first here)
+COLLISION_KINDS = ("none", "target", "other", "static")
+
+
+def collision_kind(state: EnvState, world: Any, robot_radius: jax.Array, person_radius: jax.Array) -> jax.Array:
+    """() int32 index into :data:`COLLISION_KINDS` for one env: what the robot disc overlaps now (the
+    target first, then another person, then a wall or static disc; 0 = nothing).  Same geometry as
+    :func:`attend_jax.sim.robot_collides`."""
+    xy = state.robot.pose[:2]
+    ppl = state.people
+    dp = jnp.linalg.norm(ppl.pos - xy, axis=-1) < robot_radius + person_radius
+    hit_target = ppl.active[0] & dp[0]
+    hit_other = jnp.any(ppl.active[1:] & dp[1:])
+    a, b = world.walls[:, :2], world.walls[:, 2:]
+    ab = b - a
+    u = jnp.clip(jnp.sum((xy - a) * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-9), 0.0, 1.0)
+    hit_wall = jnp.any(world.wall_mask & (jnp.linalg.norm(xy - (a + u[:, None] * ab), axis=-1) < robot_radius))
+    dd = jnp.linalg.norm(state.discs[:, :2] - xy, axis=-1)
+    hit_disc = jnp.any(world.disc_mask & (dd < robot_radius + state.discs[:, 2]))
+    return jnp.where(hit_target, 1, jnp.where(hit_other, 2, jnp.where(hit_wall | hit_disc, 3, 0))).astype(jnp.int32)
+
+
 def _per_case_init(k: int, n_others: int, terms: tuple[str, ...]) -> dict[str, Any]:
     zf = jnp.zeros((k,), jnp.float32)
     zb = jnp.zeros((k,), bool)
@@ -135,6 +157,7 @@ def _per_case_init(k: int, n_others: int, terms: tuple[str, ...]) -> dict[str, A
         "min_dist_m": jnp.full((k,), jnp.inf, jnp.float32), "min_clearance_m": jnp.full((k,), jnp.inf, jnp.float32),
         "intrusions": jnp.zeros((k,), jnp.int32), "intrusion_steps": jnp.zeros((k,), jnp.int32),
         "zone_steps": jnp.zeros((k,), jnp.int32), "jerk_abs": jnp.zeros((k, 2), jnp.float32),
+        "collision_with": jnp.zeros((k,), jnp.int32), "lost_outrun": zb,
     }
 
 
@@ -147,7 +170,9 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
     static ints.  Returns per-case arrays (see the module docstring): ``return`` (K,) f32, ``length``
     (K,) i32 steps, ``ended`` (K,) bool, the outcome flags (K,) bool, ``reward_terms`` {name: (K,) f32},
     ``min_dist_m`` / ``min_clearance_m`` (K,) f32 (inf with no other person), ``intrusions`` /
-    ``intrusion_steps`` / ``zone_steps`` (K,) i32, ``jerk_abs`` (K, 2) f32 sums.  Pure; jit it.
+    ``intrusion_steps`` / ``zone_steps`` (K,) i32, ``jerk_abs`` (K, 2) f32 sums, ``collision_with`` (K,) i32
+    (index into :data:`COLLISION_KINDS` at the collision step), ``lost_outrun`` (K,) bool (lost while the
+    target's speed exceeded the robot's ``v_max``).  Pure; jit it.
     """
     k = keys.shape[0]
     phys = env_params.physics
@@ -176,6 +201,9 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
         a = (new.robot.cmd - new.robot.prev_cmd) / dt
         jerk = jnp.abs(a - c["prev_a"]) / dt
         inf = jnp.float32(jnp.inf)
+        ckind = jax.vmap(collision_kind, in_axes=(0, None, None, None))(new, phys.world, r_robot, r_person)
+        # lost while the target walked faster than the robot can drive: a case no policy could have kept
+        outrun = jnp.linalg.norm(ppl.vel[:, 0], axis=-1) > phys.robot.v_max
         out = {
             "return": acc["return"] + lf * reward,
             "length": acc["length"] + li,
@@ -191,6 +219,8 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
             "intrusion_steps": acc["intrusion_steps"] + li * jnp.any(inside, -1),
             "zone_steps": acc["zone_steps"] + li * in_zone,
             "jerk_abs": acc["jerk_abs"] + lf[:, None] * jerk,
+            "collision_with": jnp.where(live & info["collision"], ckind, acc["collision_with"]),
+            "lost_outrun": acc["lost_outrun"] | (live & info["lost"] & outrun),
         }
         return {"obs": obs, "state": new, "acc": out, "inside": inside, "prev_a": a}, None
 
@@ -251,6 +281,9 @@ def summarise_protocol(per_case: dict[str, Any], dt: float) -> dict[str, Any]:
         "intrusion_time_frac": float(np.asarray(pc["intrusion_steps"]).sum() / steps),
         "preferred_zone_frac": float(np.asarray(pc["zone_steps"]).sum() / steps),
         "mean_abs_jerk": {"linear_m_s3": float(jerk[0]), "angular_rad_s3": float(jerk[1])},
+        "collision_with": {name: int(((np.asarray(pc["collision_with"]) == i) & flag["collision"]).sum())
+                           for i, name in enumerate(COLLISION_KINDS) if name != "none"},
+        "lost_target_faster_than_robot": int(np.asarray(pc["lost_outrun"], bool).sum()),
     }
 
 

@@ -78,6 +78,7 @@ def _per_case() -> dict:
         "reward_terms": terms, "min_dist_m": f(1.0, 0.5, np.inf, 2.0), "min_clearance_m": f(0.45, -0.05, np.inf, 1.45),
         "intrusions": np.array([1, 2, 0, 0], np.int32), "intrusion_steps": np.array([10, 20, 0, 0], np.int32),
         "zone_steps": np.array([50, 0, 5, 233], np.int32), "jerk_abs": np.tile(f(1.0, 2.0), (4, 1)) * 144,
+        "collision_with": np.array([0, 2, 1, 0], np.int32), "lost_outrun": b(0, 0, 1, 0),
     }
 
 
@@ -95,6 +96,8 @@ def test_summary_from_hand_made_cases():
     assert r["intrusion_time_frac"] == pytest.approx(30 / 576)
     assert r["preferred_zone_frac"] == pytest.approx(288 / 576)
     assert r["mean_abs_jerk"] == pytest.approx({"linear_m_s3": 1.0, "angular_rad_s3": 2.0})
+    assert r["collision_with"] == {"target": 1, "other": 1, "static": 0}
+    assert r["lost_target_faster_than_robot"] == 1
     json.dumps(r, allow_nan=False)
 
 
@@ -175,6 +178,7 @@ def test_robot_placed_on_a_person_collides_at_once(proto):
     states = states.replace(robot=states.robot.replace(pose=pose))
     pc = jax.device_get(proto.run(keys, obs, states))
     assert bool(pc["collision"][0]) and int(pc["length"][0]) == 1 and bool(pc["ended"][0])
+    assert int(pc["collision_with"][0]) == 1  # the target
     assert pc["reward_terms"]["episode_end"][0] == pytest.approx(-10.0)
     r = proto.report(pc)
     assert r["collision"] >= 1 and r["goal"] + r["time_limit"] + r["unfinished"] <= K - 1
@@ -269,3 +273,35 @@ def test_evaluate_reuses_the_compiled_protocol(proto):
     r1, t1 = evaluate("geometric", cfg, world=ENV2, trials=K, max_steps=STEPS, chunk=20)
     assert t1["compile_s"] == 0.0  # same program as the fixture's
     assert r1 == proto.report(proto.run(*proto.reset(jnp.arange(K))))
+
+
+def test_collision_kind_hand_placed():
+    from attend_jax.env import make_env
+    from attend_jax.evaluation import COLLISION_KINDS, collision_kind
+
+    cfg = protocol_config("geometric")
+    env, params = make_env(cfg, ENV2)
+    _, st = jax.jit(env.reset)(jax.random.key(0), params)
+    # only the target is active, 2 m from the robot's test spot in the plaza
+    st = st.replace(people=st.people.replace(active=jnp.arange(st.people.active.shape[0]) == 0,
+                                             pos=st.people.pos.at[0].set(jnp.array([17.0, 20.0]))))
+    w, ph = params.physics.world, params.physics
+    kind = jax.jit(lambda s: collision_kind(s, w, ph.robot.radius, ph.sim.person_radius))
+
+    def at(xy, person=None):
+        ppl = st.people
+        if person is not None:
+            ppl = ppl.replace(pos=ppl.pos.at[person].set(jnp.asarray(xy) + jnp.array([0.5, 0.0])),
+                              active=ppl.active.at[person].set(True))
+        return st.replace(robot=st.robot.replace(pose=jnp.array([xy[0], xy[1], 0.0], jnp.float32)), people=ppl)
+
+    # far from everything in the plaza, then 0.5 m from the target / from person 1 (radii sum 0.55)
+    free = at([17.0, 18.0])
+    assert COLLISION_KINDS[int(kind(free))] == "none"
+    assert COLLISION_KINDS[int(kind(at([17.0, 18.0], person=0)))] == "target"
+    assert COLLISION_KINDS[int(kind(at([17.0, 18.0], person=1)))] == "other"
+    # 0.2 m from the world's first wall segment
+    a, b = np.asarray(w.walls[0, :2]), np.asarray(w.walls[0, 2:])
+    mid = 0.5 * (a + b)
+    n = np.array([-(b - a)[1], (b - a)[0]]) / np.linalg.norm(b - a)
+    assert COLLISION_KINDS[int(kind(at(list(mid + 0.2 * n))))] == "static"
