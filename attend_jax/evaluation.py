@@ -61,6 +61,7 @@ from attend_jax.config import Config, ConfigError, load_config
 from attend_jax.env import AttendEnv, EnvParams, make_env, resolve_path
 from attend_jax.rewards import body_frame_position
 from attend_jax.robot import wrap_angle
+from attend_jax.sim import collision_kind
 from attend_jax.types import EnvState
 from attend_jax.user_state import UserState
 
@@ -126,26 +127,8 @@ def others_geometry(state: EnvState, robot_radius: jax.Array, person_radius: jax
     return d, d - robot_radius - person_radius, state.people.active[1:]
 
 
-#: what a collision was with (``collision_with`` per case; a step touching several counts the first here)
+#: what a collision was with (``collision_with`` per case, :func:`attend_jax.sim.collision_kind`'s order)
 COLLISION_KINDS = ("none", "target", "other", "static")
-
-
-def collision_kind(state: EnvState, world: Any, robot_radius: jax.Array, person_radius: jax.Array) -> jax.Array:
-    """() int32 index into :data:`COLLISION_KINDS` for one env: what the robot disc overlaps now (the
-    target first, then another person, then a wall or static disc; 0 = nothing).  Same geometry as
-    :func:`attend_jax.sim.robot_collides`."""
-    xy = state.robot.pose[:2]
-    ppl = state.people
-    dp = jnp.linalg.norm(ppl.pos - xy, axis=-1) < robot_radius + person_radius
-    hit_target = ppl.active[0] & dp[0]
-    hit_other = jnp.any(ppl.active[1:] & dp[1:])
-    a, b = world.walls[:, :2], world.walls[:, 2:]
-    ab = b - a
-    u = jnp.clip(jnp.sum((xy - a) * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-9), 0.0, 1.0)
-    hit_wall = jnp.any(world.wall_mask & (jnp.linalg.norm(xy - (a + u[:, None] * ab), axis=-1) < robot_radius))
-    dd = jnp.linalg.norm(state.discs[:, :2] - xy, axis=-1)
-    hit_disc = jnp.any(world.disc_mask & (dd < robot_radius + state.discs[:, 2]))
-    return jnp.where(hit_target, 1, jnp.where(hit_other, 2, jnp.where(hit_wall | hit_disc, 3, 0))).astype(jnp.int32)
 
 
 def _per_case_init(k: int, n_others: int, terms: tuple[str, ...]) -> dict[str, Any]:
@@ -201,7 +184,7 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
         a = (new.robot.cmd - new.robot.prev_cmd) / dt
         jerk = jnp.abs(a - c["prev_a"]) / dt
         inf = jnp.float32(jnp.inf)
-        ckind = jax.vmap(collision_kind, in_axes=(0, None, None, None))(new, phys.world, r_robot, r_person)
+        ckind = jax.vmap(lambda st: collision_kind(st.robot.pose, st.people, st.discs, phys))(new)
         # lost while the target walked faster than the robot can drive: a case no policy could have kept
         outrun = jnp.linalg.norm(ppl.vel[:, 0], axis=-1) > phys.robot.v_max
         out = {

@@ -147,7 +147,9 @@ def sense(key: jax.Array, pose: jax.Array, ppl: PeopleState, discs: jax.Array, t
                    visible=visible, det=det), tracks
 
 
-def robot_collides(pose: jax.Array, ppl: PeopleState, discs: jax.Array, p: PhysicsParams) -> jax.Array:
+def collision_kind(pose: jax.Array, ppl: PeopleState, discs: jax.Array, p: PhysicsParams) -> jax.Array:
+    """() int32, what the robot disc at ``pose`` overlaps: 0 nothing, 1 the target, 2 another person, 3 a wall
+    or static disc (the first of these that applies)."""
     w, r = p.world, p.robot.radius
     xy = pose[:2]
     a, b = w.walls[:, :2], w.walls[:, 2:]
@@ -157,9 +159,14 @@ def robot_collides(pose: jax.Array, ppl: PeopleState, discs: jax.Array, p: Physi
     hit_wall = jnp.any(w.wall_mask & (dw < r))
     dd = jnp.linalg.norm(discs[:, :2] - xy, axis=-1)
     hit_disc = jnp.any(w.disc_mask & (dd < r + discs[:, 2]))
-    dp = jnp.linalg.norm(ppl.pos - xy, axis=-1)
-    hit_person = jnp.any(ppl.active & (dp < r + p.sim.person_radius))
-    return hit_wall | hit_disc | hit_person
+    dp = ppl.active & (jnp.linalg.norm(ppl.pos - xy, axis=-1) < r + p.sim.person_radius)
+    kind = jnp.where(dp[0], 1, jnp.where(jnp.any(dp[1:]), 2, jnp.where(hit_wall | hit_disc, 3, 0)))
+    return kind.astype(jnp.int32)
+
+
+def robot_collides(pose: jax.Array, ppl: PeopleState, discs: jax.Array, p: PhysicsParams) -> jax.Array:
+    """() bool, the robot disc overlaps a wall, a static disc or a person."""
+    return collision_kind(pose, ppl, discs, p) > 0
 
 
 def target_observed(pose: jax.Array, ppl: PeopleState, visible: jax.Array, sp: SimParams) -> jax.Array:

@@ -277,7 +277,8 @@ def test_evaluate_reuses_the_compiled_protocol(proto):
 
 def test_collision_kind_hand_placed():
     from attend_jax.env import make_env
-    from attend_jax.evaluation import COLLISION_KINDS, collision_kind
+    from attend_jax.evaluation import COLLISION_KINDS
+    from attend_jax.sim import collision_kind
 
     cfg = protocol_config("geometric")
     env, params = make_env(cfg, ENV2)
@@ -286,7 +287,7 @@ def test_collision_kind_hand_placed():
     st = st.replace(people=st.people.replace(active=jnp.arange(st.people.active.shape[0]) == 0,
                                              pos=st.people.pos.at[0].set(jnp.array([17.0, 20.0]))))
     w, ph = params.physics.world, params.physics
-    kind = jax.jit(lambda s: collision_kind(s, w, ph.robot.radius, ph.sim.person_radius))
+    kind = jax.jit(lambda s: collision_kind(s.robot.pose, s.people, s.discs, ph))
 
     def at(xy, person=None):
         ppl = st.people

@@ -564,7 +564,7 @@ def _with_initial_actor(ts: TrainState, policy_dir: str, env: Any, network: str)
                          f"{tuple(meta['input']['shape'])}, this run needs {network} for {tuple(env.observation_shape)}")
     loaded = _unflatten(arrays)
     if jax.tree.structure(loaded) != jax.tree.structure(ts.nets.actor) or any(
-            a.shape != b.shape for a, b in zip(jax.tree.leaves(loaded), jax.tree.leaves(ts.nets.actor))):
+            a.shape != b.shape for a, b in zip(jax.tree.leaves(loaded), jax.tree.leaves(ts.nets.actor), strict=True)):
         raise TrainError(f"train.init_actor: {p}/policy.npz does not match the actor's parameter shapes")
     actor = jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), loaded)
     nets = ts.nets.replace(actor=actor, actor_target=jax.tree.map(jnp.array, actor),
