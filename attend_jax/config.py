@@ -126,6 +126,9 @@ class ScenarioConfig:
     sit_turn_s: float = 1.5  # s to turn to the chair's facing before sitting
     sit_down_s: float = 1.0  # s for the height to drop from standing to seated
     seat_arrive_m: float = 0.9  # m, the target reaches a seat within this (the chair body repels walkers)
+    # m, the target reaches its talk point within this: tighter than waypoint_tol_m, so that the pair stands
+    # near the drawn talk distance (a 0.4 m tolerance let them stop up to 1.9 m + the slide apart)
+    talk_arrive_m: float = 0.2
 
 
 @dataclass(frozen=True)

@@ -81,6 +81,7 @@ class SimParams:
     frac_talking: jax.Array
     waypoint_tol_m: jax.Array  # m
     seat_arrive_m: jax.Array  # m
+    talk_arrive_m: jax.Array  # m
     stand_min_s: jax.Array  # s
     stand_max_s: jax.Array
     sit_min_s: jax.Array
@@ -113,7 +114,7 @@ class SimParams:
             height_mean=f(p.height_mean), height_std=f(p.height_std),
             seated_height_mean=f(p.seated_height_mean), seated_height_std=f(p.seated_height_std),
             frac_standing=f(p.frac_standing), frac_talking=f(p.frac_talking), waypoint_tol_m=f(p.waypoint_tol_m),
-            seat_arrive_m=f(s.seat_arrive_m),
+            seat_arrive_m=f(s.seat_arrive_m), talk_arrive_m=f(s.talk_arrive_m),
             stand_min_s=f(s.stand_min_s), stand_max_s=f(s.stand_max_s), sit_min_s=f(s.sit_min_s),
             sit_max_s=f(s.sit_max_s), talk_min_s=f(s.talk_min_s), talk_max_s=f(s.talk_max_s),
             talk_dist_min_m=f(s.talk_dist_min_m), talk_dist_max_m=f(s.talk_dist_max_m), walk_on_s=f(s.walk_on_s),

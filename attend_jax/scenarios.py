@@ -177,7 +177,7 @@ def target_update(tgt: TargetState, people: PeopleState, sp: SimParams, static: 
     ev = tgt.plan_event[tgt.idx]
     # a seat lies in front of its chair body, whose obstacle force keeps a walker ~0.5 m off: the target
     # "arrives" at a seat within seat_arrive_m and is then led onto it during the turn
-    tol = jnp.where(ev == EV_SIT, sp.seat_arrive_m, sp.waypoint_tol_m)
+    tol = jnp.where(ev == EV_SIT, sp.seat_arrive_m, jnp.where(ev == EV_TALK, sp.talk_arrive_m, sp.waypoint_tol_m))
     arrived = jnp.linalg.norm(wp - pos) < tol
     last = tgt.idx >= tgt.plan_len - 1
     walking = (tgt.phase == PH_WALK) | (tgt.phase == PH_DONE)

@@ -36,6 +36,8 @@ def test_limits_hold_for_any_sequence(seq, hard_stop):
             v, w, _ = layer.filter(v_req, w_req, *_pts(pts))
         assert math.isfinite(v) and math.isfinite(w)
         assert abs(v) <= P.v_max + EPS and abs(w) <= P.w_max + EPS
+        # a non-finite requested command is invalid input too: filter() stops as stop() does
+        invalid = invalid or not (math.isfinite(v_req) and math.isfinite(w_req))
         if not (invalid and hard_stop):
             assert abs(v - prev[0]) <= P.acc_v_max * P.dt + EPS
             assert abs(w - prev[1]) <= P.acc_w_max * P.dt + EPS
