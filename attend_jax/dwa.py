@@ -2,14 +2,18 @@
 adapted to attending.  A second non-learned baseline beside :mod:`attend_jax.baselines`, and the teacher
 that the learner imitates (``train.expert = dwa``).
 
-Every control period it scores a grid of candidate commands inside the *dynamic window* around the
-current command (``n_v`` x ``n_w`` accelerations up to ``acc_v`` / ``acc_w``), each held for a horizon of
-``horizon_steps`` periods, against constant-velocity predictions of the people, and returns the cheapest.
-Cost of one candidate (all terms summed over the horizon steps k = 1..H, time-weighted towards the end):
+Every control period it scores ``n_v`` x ``n_w`` candidate *goal velocities* spanning the whole velocity
+space (``v_min`` .. ``v_max``, ``-w_max`` .. ``w_max``).  Each candidate is approached from the current
+command at the acceleration limits ``acc_v`` / ``acc_w`` and then held, over ``horizon_steps`` periods,
+against constant-velocity predictions of the people; the first command of every candidate therefore lies in
+the *dynamic window* around the current command.  It returns the cheapest candidate's first command (or,
+with ``goal_velocity``, its goal velocity).  Cost of one candidate (all terms summed over the horizon steps
+k = 1..H, time-weighted towards the end):
 
 - **position**: squared distance of the predicted robot to the predicted preferred spot of the user state
   (walking / standing: beside the target, (-0.2, +-0.85) m in its frame of motion, on the side the robot
-  is nearer to: a little wider than the prior's lobes at +-0.7 m, see ``walk_side_m``; sitting: 1.3 m at +-45 deg in front; talking: 1.0 m at +-90 deg);
+  is nearer to: a little wider than the prior's lobes at +-0.7 m, see ``walk_side_m``; sitting: 1.3 m at
+  +-45 deg in front; talking: 1.0 m at +-90 deg);
 - **heading**: walking / standing, |wrapped(robot yaw - target yaw)|; sitting / talking, the bearing of
   the target from the robot (eqs. 3-4 in spirit);
 - **clearance**: a quadratic barrier when the disc clearance to a person (the target included, with its
@@ -37,7 +41,9 @@ from attend_jax.user_state import UserState
 
 @struct.dataclass
 class DWAParams:
-    """Knobs of the DWA attendant (static Python floats/ints; defaults tuned on env1, see docs/RESULTS.md)."""
+    """Knobs of the DWA attendant.  They are code defaults, not YAML config values: a baseline's controller,
+    not part of the env.  The defaults were chosen from a handful of variants on 200 env2 cases (random
+    routes; acc_w 1.5, horizon 20, w_pos 3, a 0.8 m side offset and a 0.6 s lead were each no better)."""
 
     n_v: int = struct.field(pytree_node=False, default=7)  # goal forward speeds, v_min .. v_max
     n_w: int = struct.field(pytree_node=False, default=9)  # goal turn rates, -w_max .. w_max
