@@ -269,10 +269,12 @@ def test_script_json_is_reproducible():
 
 
 def test_evaluate_reuses_the_compiled_protocol(proto):
+    # compile the fixture's programs for K cases here (other tests may run on another xdist worker)
+    ref = proto.report(proto.run(*proto.reset(jnp.arange(K))))
     cfg = protocol_config("geometric")
     r1, t1 = evaluate("geometric", cfg, world=ENV2, trials=K, max_steps=STEPS, chunk=20)
     assert t1["compile_s"] == 0.0  # same program as the fixture's
-    assert r1 == proto.report(proto.run(*proto.reset(jnp.arange(K))))
+    assert r1 == ref
 
 
 def test_collision_kind_hand_placed():
