@@ -86,9 +86,11 @@ def test_height_threshold_exact():
     assert both(np.zeros(2), np.zeros(2), below, 0.0, *z) == (SIT, SIT)
 
 
-coord = st.floats(-3.0, 3.0, allow_nan=False, width=32)
-angle = st.floats(-3.0, 3.0, allow_nan=False, width=32)  # rad, within [-pi, pi)
-small_v = st.floats(-0.25, 0.25, allow_nan=False, width=32)  # m/s, straddles the 0.1 threshold
+# no subnormals: XLA on CPU flushes them to zero and numpy does not, so a ray-intersection sign can differ at
+# 1e-42 m (hypothesis found pos = (0, -5.9e-42)); a tracker never reports such coordinates
+coord = st.floats(-3.0, 3.0, allow_nan=False, width=32, allow_subnormal=False)
+angle = st.floats(-3.0, 3.0, allow_nan=False, width=32, allow_subnormal=False)  # rad, within [-pi, pi)
+small_v = st.floats(-0.25, 0.25, allow_nan=False, width=32, allow_subnormal=False)  # m/s, straddles 0.1
 
 
 @settings(max_examples=300, deadline=None)
