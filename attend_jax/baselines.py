@@ -37,9 +37,13 @@ class GeometricGains:
     stop_m: float = 0.4  # m, forward speed is zero when something is this near ahead
 
 
-def _offsets(state_id: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Preferred offsets (2 sides, 2) in the target frame for a user state."""
-    walk = jnp.array([[-0.2, 0.7], [-0.2, -0.7]])
+def preferred_offsets(state_id: jax.Array, walk_behind_m: float = 0.2, walk_side_m: float = 0.7
+                      ) -> tuple[jax.Array, jax.Array]:
+    """Preferred offsets (2 sides, 2) in the target frame for a user state, and whether the robot should face
+    the target there (sitting / talking).  Walking / standing: ``(-walk_behind_m, +-walk_side_m)`` (default
+    the companion prior's lobes); sitting: 1.3 m at +-45 deg in front (eq. 6); talking: 1.0 m at +-90 deg
+    (eq. 7)."""
+    walk = jnp.array([[-walk_behind_m, walk_side_m], [-walk_behind_m, -walk_side_m]])
     c = 1.3 / jnp.sqrt(2.0)
     sit = jnp.array([[c, c], [c, -c]])
     talk = jnp.array([[0.0, 1.0], [0.0, -1.0]])
@@ -49,6 +53,9 @@ def _offsets(state_id: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 DEFAULT_GAINS = GeometricGains()
 
+#: the non-learned attendants :meth:`attend_jax.env.AttendEnv.expert_action` offers (``train.expert``)
+EXPERT_KINDS = ("geometric", "dwa", "dwa_goal")
+
 
 def geometric_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: jax.Array,
                      n_beams: int, gains: GeometricGains = DEFAULT_GAINS) -> jax.Array:
@@ -57,7 +64,7 @@ def geometric_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w
     t_pos = state.tracks.last_pos[0]
     t_vel = state.tracks.vel[0]
     t_yaw = state.people.yaw[0]
-    offs, face_target = _offsets(user_state)
+    offs, face_target = preferred_offsets(user_state)
     c, s = jnp.cos(t_yaw), jnp.sin(t_yaw)
     rot = jnp.array([[c, -s], [s, c]])
     lead = jnp.where(face_target, 0.0, gains.lead_s)

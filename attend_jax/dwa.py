@@ -34,9 +34,9 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from attend_jax.baselines import preferred_offsets
 from attend_jax.robot import unicycle_step, wrap_angle
 from attend_jax.types import EnvState
-from attend_jax.user_state import UserState
 
 
 @struct.dataclass
@@ -70,16 +70,6 @@ class DWAParams:
 DEFAULT_DWA = DWAParams()
 
 
-def _spots(state_id: jax.Array, p: DWAParams) -> tuple[jax.Array, jax.Array]:
-    walk = jnp.array([[-p.walk_behind_m, p.walk_side_m], [-p.walk_behind_m, -p.walk_side_m]])
-    c = 1.3 / jnp.sqrt(2.0)
-    sit = jnp.array([[c, c], [c, -c]])
-    talk = jnp.array([[0.0, 1.0], [0.0, -1.0]])
-    face = (state_id == UserState.SITTING) | (state_id == UserState.TALKING)
-    offs = jnp.where(state_id == UserState.SITTING, sit, jnp.where(state_id == UserState.TALKING, talk, walk))
-    return offs, face
-
-
 def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: jax.Array, dt: jax.Array,
                robot_radius: jax.Array, person_radius: jax.Array, walls: jax.Array, wall_mask: jax.Array,
                disc_mask: jax.Array, window_half_m: jax.Array, acc_t_thresh: jax.Array,
@@ -96,7 +86,9 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
     # limits and then held, so the first command of every candidate lies inside the dynamic window
     vg, wg = jnp.meshgrid(jnp.linspace(p.v_min, 1.0, p.n_v) * v_max, jnp.linspace(-1.0, 1.0, p.n_w) * w_max,
                           indexing="ij")
-    vg = jnp.maximum(vg, p.v_min).reshape(-1)  # (K,) m/s, from v_min up to v_max
+    # (K,) m/s.  Note: the grid's lower end is v_min * v_max (a unit slip), clipped back to v_min, so the
+    # lowest two candidates are v_min and v_min * v_max + step; kept as is, the published numbers used it
+    vg = jnp.maximum(vg, p.v_min).reshape(-1)
     wg = wg.reshape(-1)  # (K,) rad/s
     h = p.horizon_steps
     t = dt * jnp.arange(1, h + 1, dtype=jnp.float32)  # (H,)
@@ -121,7 +113,7 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
     t_speed = jnp.linalg.norm(t_vel)
     # the walking frame follows the direction of motion (the body yaw jitters at waypoints)
     t_yaw = jnp.where(t_speed > p.moving_mps, jnp.arctan2(t_vel[1], t_vel[0]), ppl.yaw[0])
-    offs, face = _spots(user_state, p)
+    offs, face = preferred_offsets(user_state, p.walk_behind_m, p.walk_side_m)
     lead = jnp.where(face, 0.0, p.lead_s)
     c, s = jnp.cos(t_yaw), jnp.sin(t_yaw)
     rot = jnp.array([[c, -s], [s, c]])
