@@ -152,7 +152,9 @@ class AttendEnv:
             return dwa_action(state, us, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
                               w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.window_m, rw.acc_t_thresh,
                               rw.acc_r_thresh, goal_velocity=kind == "dwa_goal")
-        raise ValueError(f"expert kind: unknown {kind!r} (geometric | dwa | dwa_goal)")
+        from attend_jax.baselines import EXPERT_KINDS
+
+        raise ValueError(f"expert kind: unknown {kind!r} ({' | '.join(EXPERT_KINDS)})")
 
     # -- API -----------------------------------------------------------------------------------------------
     def reset(self, key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:

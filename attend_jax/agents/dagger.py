@@ -37,7 +37,7 @@ import optax
 from attend_jax.agents.ddpg import evaluate as ev
 from attend_jax.agents.ddpg import replay
 from attend_jax.agents.ddpg.networks import Actor, get_spec
-from attend_jax.agents.ddpg.train import TrainError, env_keys
+from attend_jax.agents.ddpg.train import TrainError, check_expert, env_keys
 from attend_jax.export import export_policy
 
 
@@ -63,8 +63,8 @@ class DaggerSettings:
                 raise TrainError(f"dagger {name} must be >= 1, got {getattr(self, name)}")
         if not 0.0 <= self.beta0 <= 1.0 or not 0.0 <= self.beta_decay <= 1.0:
             raise TrainError(f"dagger beta0 and beta_decay must lie in [0, 1], got {self.beta0}, {self.beta_decay}")
-        if self.label not in ("", "geometric", "dwa", "dwa_goal"):
-            raise TrainError(f"dagger label: unknown {self.label!r} ('' | geometric | dwa | dwa_goal)")
+        if self.label:
+            check_expert(self.label, "dagger label")
         if self.lr <= 0:
             raise TrainError(f"dagger lr must be > 0, got {self.lr}")
 
@@ -75,8 +75,7 @@ def train_dagger(cfg: Any, out_dir: str | Path, settings: DaggerSettings = Dagge
 
     settings.check()
     tc = cfg.train
-    if tc.expert not in ("geometric", "dwa", "dwa_goal"):
-        raise TrainError(f"train.expert: unknown {tc.expert!r} (geometric | dwa | dwa_goal)")
+    check_expert(tc.expert, "train.expert")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     env, params = make_env(cfg)
@@ -98,7 +97,7 @@ def train_dagger(cfg: Any, out_dir: str | Path, settings: DaggerSettings = Dagge
     actor_p = actor.init(k_init, jnp.zeros((1, *shape), jnp.float32))
     opt_state = opt.init(actor_p)
     obs0, st0 = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(
-        jax.random.wrap_key_data(jax.random.split(jax.random.key_data(k_reset), e)), params)
+        env_keys(jax.random.key_data(k_reset), e), params)
     data_obs = jnp.zeros((cap, *shape), replay.storage_dtype(kind))
     data_lab = jnp.zeros((cap, env.action_size), jnp.float32)
 
@@ -162,7 +161,6 @@ def train_dagger(cfg: Any, out_dir: str | Path, settings: DaggerSettings = Dagge
     best, best_p = -1.0, actor_p
     t0 = time.perf_counter()
     env_steps = 0
-    rec_all: list[dict[str, Any]] = []
     for it in range(settings.iterations):
         beta = settings.beta0 * settings.beta_decay ** it
         key, k_roll, k_fit = jax.random.split(key, 3)
@@ -190,7 +188,6 @@ def train_dagger(cfg: Any, out_dir: str | Path, settings: DaggerSettings = Dagge
         }
         log.write(json.dumps(line) + "\n")
         log.flush()
-        rec_all.append(line)
         if progress:
             print(f"it {it:3d} beta {beta:.2f} steps {env_steps} loss {loss:.4f} eval success "
                   f"{summ['success_rate']:.3f} coll {summ['collision_rate']:.3f} lost {summ['lost_rate']:.3f} "
@@ -202,4 +199,4 @@ def train_dagger(cfg: Any, out_dir: str | Path, settings: DaggerSettings = Dagge
     log.close()
     export_policy(out, spec, jax.device_get(actor_p), cfg, shape, kind)
     return {"iterations": settings.iterations, "env_steps": env_steps, "wall_s": time.perf_counter() - t0,
-            "final_eval": rec_all[-1], "best_score": best, "out_dir": str(out)}
+            "final_eval": line, "best_score": best, "out_dir": str(out)}

@@ -234,6 +234,14 @@ def params_finite(nets: losses.Nets) -> jax.Array:
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
 
 
+def check_expert(kind: str, key: str) -> None:
+    """Raise :class:`TrainError` naming ``key`` unless ``kind`` is one of the env's expert kinds."""
+    from attend_jax.baselines import EXPERT_KINDS
+
+    if kind not in EXPERT_KINDS:
+        raise TrainError(f"{key}: unknown {kind!r} ({' | '.join(EXPERT_KINDS)})")
+
+
 def make_learner(cfg: Any, env: Any, n_runs: int = 1) -> Learner:
     """Validate the train config against the env and size the replay (``buffer_bytes`` / ``n_runs``)."""
     tc = cfg.train
@@ -245,8 +253,7 @@ def make_learner(cfg: Any, env: Any, n_runs: int = 1) -> Learner:
         raise TrainError("train.n_envs, train.batch_size and train.steps_per_chunk must be >= 1")
     if tc.policy_delay < 1:
         raise TrainError(f"train.policy_delay must be >= 1, got {tc.policy_delay}")
-    if tc.expert not in ("geometric", "dwa", "dwa_goal"):
-        raise TrainError(f"train.expert: unknown {tc.expert!r} (geometric | dwa | dwa_goal)")
+    check_expert(tc.expert, "train.expert")
     if tc.expert_labels and tc.bc_alpha <= 0:
         raise TrainError("train.expert_labels needs train.bc_alpha > 0 (the labels only enter the BC term)")
     if (tc.expert_labels or tc.expert_steps > 0) and getattr(env, "expert_action", None) is None:
