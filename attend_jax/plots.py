@@ -15,6 +15,16 @@ OUTCOME_BARS = ("goal", "collision", "lost")
 _COLOURS = {"goal": "#2b8a3e", "collision": "#c92a2a", "lost": "#868e96"}
 
 
+def save_figure(fig: plt.Figure, path: str | Path, dpi: int = 130) -> Path:
+    """``tight_layout`` the figure, write it to ``path`` (parents created) and close it; returns the path."""
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return out
+
+
 def outcome_fractions(reports: dict[str, dict[str, Any]]) -> np.ndarray:
     """(methods, 3) fractions of trials with goal / collision / lost, in the order of ``reports``.
 
@@ -45,9 +55,5 @@ def plot_outcome_bars(reports: dict[str, dict[str, Any]], path: str | Path, titl
     trials = {r["trials"] for r in reports.values()}
     versions = {r.get("case_list_version", "?") for r in reports.values()}
     ax.set_title(title or f"{'/'.join(map(str, sorted(trials)))} trials, {', '.join(sorted(versions))}", fontsize=9)
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
+    save_figure(fig, path)
     return frac

@@ -319,6 +319,8 @@ def plot_curves(curves: dict[str, dict[str, list[float]]], path: str | Path, tit
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from attend_jax.plots import save_figure
+
     fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharey="row")
     for label, c in curves.items():
         for col, xkey in enumerate(("env_steps", "wall_s")):
@@ -333,12 +335,7 @@ def plot_curves(curves: dict[str, dict[str, list[float]]], path: str | Path, tit
         ax.grid(alpha=0.3)
     axes[0, 1].legend(fontsize=8, loc="best")
     fig.suptitle(title + "\n(in-training evaluation on env2, from each run's log.jsonl)", fontsize=10)
-    fig.tight_layout()
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    return p
+    return save_figure(fig, path, dpi=120)
 
 
 # --------------------------------------------------------------------------------------------------------
