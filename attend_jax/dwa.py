@@ -30,13 +30,20 @@ world's walls and discs (a map).  That is deliberate for a teacher ("learning by
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import jax
 import jax.numpy as jnp
 from flax import struct
 
 from attend_jax.baselines import preferred_offsets
+from attend_jax.params import EnvStatic
 from attend_jax.robot import unicycle_step, wrap_angle
-from attend_jax.types import EnvState
+from attend_jax.scenarios import PH_WALK
+from attend_jax.types import EnvState, TargetState
+
+if TYPE_CHECKING:
+    from attend_jax.sim import PhysicsParams
 
 
 @struct.dataclass
@@ -65,21 +72,74 @@ class DWAParams:
     walk_side_m: float = 0.85
     lead_s: float = 0.3  # s, the walking spot leads the target by this much of its velocity
     moving_mps: float = 0.3  # m/s, above this target speed its frame follows its velocity, else its body yaw
+    # static: predict the target along its plan (the next waypoints, up to its next dwell, at
+    # max(speed, desired speed)) instead of at constant velocity.  Privileged like the rest: the plan is the
+    # scenario's.  Constant velocity misses every turn at a waypoint, and a turn towards the robot's side
+    # walks the target into the robot (most of the teacher's target collisions)
+    plan_aware: bool = struct.field(pytree_node=False, default=True)
+    # static: predict the people by rolling the simulator's own crowd model forward (the social force and
+    # the target's scenario machine, :func:`attend_jax.sim.people_step`, with the robot driving on at its
+    # current command) instead of the plan / constant-velocity guesses above.  The most privileged teacher:
+    # it sees a walker's push on the target coming.  Needs ``pred`` in :func:`dwa_action`
+    model_predict: bool = struct.field(pytree_node=False, default=True)
+    lead_steps: int = struct.field(pytree_node=False, default=3)  # periods, lead_s for model_predict
+    # static (with plan_aware): where the side spot is blocked by a wall or a static disc (a robot disc
+    # there would keep less than spot_clear_m), take the other side, else fall in behind_m behind the target
+    # (walking / standing), as an attendant does in a narrow passage
+    fall_behind: bool = struct.field(pytree_node=False, default=True)
+    spot_clear_m: float = 0.1  # m
+    behind_m: float = 0.9  # m, the spot behind the target in a narrow passage
 
 
 DEFAULT_DWA = DWAParams()
 
 
+def predict_along_plan(target: TargetState, pos: jax.Array, speed: jax.Array, yaw0: jax.Array,
+                       times: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The target's positions (T, 2) [m] and directions of motion (T,) [rad] at ``times`` (T,) [s] if it
+    walks at ``speed`` [m/s] from ``pos`` through its remaining plan waypoints (``target.idx`` on) and
+    stops at the first one with a dwell event (or at the plan's end).  ``yaw0`` is the direction used
+    before the first segment of non-zero length (and throughout when it does not move)."""
+    mt = target.plan.shape[0]
+    k = jnp.arange(mt)
+    raw = target.idx + k
+    valid = raw < target.plan_len
+    ev = valid & (target.plan_event[jnp.clip(raw, 0, mt - 1)] > 0)
+    stop = jnp.where(ev.any(), jnp.argmax(ev), mt)  # index (in k) of the first dwell waypoint
+    last = jnp.where(valid, k, 0).max()
+    src = jnp.clip(target.idx + jnp.minimum(jnp.minimum(k, stop), last), 0, mt - 1)
+    nodes = jnp.concatenate([pos[None], target.plan[src]], axis=0)  # (Mt + 1, 2)
+    seg = nodes[1:] - nodes[:-1]  # (Mt, 2)
+    length = jnp.linalg.norm(seg, axis=-1)
+    cum = jnp.concatenate([jnp.zeros((1,)), jnp.cumsum(length)])  # (Mt + 1,)
+    # direction of each segment, zero-length ones inheriting the previous direction (yaw0 before any)
+    raw_yaw = jnp.arctan2(seg[:, 1], seg[:, 0])
+    moving = length > 1e-4
+
+    def fill(prev: jax.Array, x: tuple[jax.Array, jax.Array]) -> tuple[jax.Array, jax.Array]:
+        y = jnp.where(x[1], x[0], prev)
+        return y, y
+
+    _, seg_yaw = jax.lax.scan(fill, yaw0, (raw_yaw, moving))
+    dist = jnp.minimum(speed * times, cum[-1])  # (T,)
+    j = jnp.clip(jnp.searchsorted(cum, dist, side="right") - 1, 0, mt - 1)
+    frac = jnp.clip((dist - cum[j]) / jnp.maximum(length[j], 1e-6), 0.0, 1.0)
+    xy = nodes[j] + frac[:, None] * seg[j]
+    return xy, seg_yaw[j]
+
+
 def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: jax.Array, dt: jax.Array,
                robot_radius: jax.Array, person_radius: jax.Array, walls: jax.Array, wall_mask: jax.Array,
                disc_mask: jax.Array, window_half_m: jax.Array, acc_t_thresh: jax.Array,
-               acc_r_thresh: jax.Array, p: DWAParams = DEFAULT_DWA, goal_velocity: bool = False) -> jax.Array:
+               acc_r_thresh: jax.Array, p: DWAParams = DEFAULT_DWA, goal_velocity: bool = False,
+               pred: tuple[jax.Array, jax.Array] | None = None) -> jax.Array:
     """(2,) action in [-1, 1] for one env (see the module docstring).
 
     ``goal_velocity`` (static): return the chosen candidate's goal velocity instead of its first command.
     The first command is acceleration-limited, so it depends on the current command, which a memoryless
     student cannot observe.  The goal velocity depends mostly on the scene, so it is the label such a student
-    can learn."""
+    can learn.  ``pred``: the people's predicted positions and velocities (``horizon_steps + lead_steps``,
+    P, 2) at steps 1.. ahead (:func:`predict_people`), used when ``p.model_predict``."""
     pose = state.robot.pose
     v0, w0 = state.robot.cmd[0], state.robot.cmd[1]
     # candidate goal velocities over the whole velocity space; each is approached at the acceleration
@@ -120,8 +180,50 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
     # the side is chosen once from the current pose (no chattering between the two lobes)
     now_spots = t_pos + offs @ rot.T
     side = jnp.argmin(jnp.linalg.norm(now_spots - pose[:2], axis=-1))
-    t_future = t_pos + t_vel * t[:, None]  # (H, 2)
-    spot = t_future + lead * t_vel + (offs[side] @ rot.T)  # (H, 2)
+    a, b = walls[:, :2], walls[:, 2:]
+    ab = b - a
+    discs = state.discs
+
+    def static_clearance(q: jax.Array) -> jax.Array:
+        """(..., 2) points -> (...) clearance [m] of a robot disc there to the walls and static discs."""
+        rel = q[..., None, :] - a
+        u = jnp.clip(jnp.sum(rel * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-9), 0.0, 1.0)
+        dw = jnp.where(wall_mask, jnp.linalg.norm(rel - u[..., None] * ab, axis=-1), 1e3)
+        dd = jnp.where(disc_mask, jnp.linalg.norm(q[..., None, :] - discs[:, :2], axis=-1) - discs[:, 2], 1e3)
+        return jnp.minimum(dw.min(-1), dd.min(-1)) - robot_radius
+
+    use_model = p.model_predict and pred is not None
+    if use_model:
+        pp, pv = pred
+        t_future = pp[:h, 0]  # (H, 2)
+        lead_xy, lead_v = pp[p.lead_steps:p.lead_steps + h, 0], pv[p.lead_steps:p.lead_steps + h, 0]
+        lead_moving = jnp.linalg.norm(lead_v, axis=-1) > p.moving_mps
+        f_yaw = jnp.where(lead_moving, jnp.arctan2(lead_v[:, 1], lead_v[:, 0]), t_yaw)
+    elif p.plan_aware:
+        tgt = state.target
+        walking = tgt.phase == PH_WALK
+        speed = jnp.where(walking, jnp.maximum(t_speed, ppl.desired_speed[0]), 0.0)
+        t_future, _ = predict_along_plan(tgt, t_pos, speed, t_yaw, t)  # (H, 2)
+        lead_xy, lead_yaw = predict_along_plan(tgt, t_pos, speed, t_yaw, t + lead)
+        # the spot turns with the predicted direction of motion while the target walks; a target that
+        # stands, sits or talks keeps its body frame
+        f_yaw = jnp.where(walking & (speed > p.moving_mps), lead_yaw, t_yaw)
+    if use_model or p.plan_aware:
+        cf, sf = jnp.cos(f_yaw), jnp.sin(f_yaw)
+        # candidate spots: the two sides and (walking / standing) straight behind the target
+        cands = jnp.concatenate([offs, jnp.array([[-p.behind_m, 0.0]])], axis=0)  # (3, 2)
+        spots = lead_xy[None] + jnp.stack([cf * cands[:, :1] - sf * cands[:, 1:],
+                                           sf * cands[:, :1] + cf * cands[:, 1:]], -1)  # (3, H, 2)
+        # a spot is free when a robot disc there keeps spot_clear_m from walls and discs all the horizon;
+        # take the nearer side if free, else the other side if free, else (walking) fall in behind
+        free = jnp.min(static_clearance(spots), axis=-1) > p.spot_clear_m  # (3,)
+        other = 1 - side
+        pick = jnp.where(free[side], side, jnp.where(free[other], other, jnp.where(face, side, 2)))
+        pick = jnp.where(p.fall_behind, pick, side)
+        spot = spots[pick]  # (H, 2)
+    else:
+        t_future = t_pos + t_vel * t[:, None]  # (H, 2)
+        spot = t_future + lead * t_vel + (offs[side] @ rot.T)  # (H, 2)
     pos_cost = jnp.sum(tw * jnp.sum((xy - spot) ** 2, axis=-1), axis=-1)
 
     to_t = t_future[None] - xy  # (K, H, 2)
@@ -131,18 +233,16 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
 
     # people (target with its own margin), constant velocity
     fut = ppl.pos[None] + ppl.vel[None] * t[:, None, None]  # (H, P, 2)
+    fut = pred[0][:h] if use_model else fut.at[:, 0].set(t_future)  # the target as predicted above
     dp = jnp.linalg.norm(xy[:, :, None, :] - fut[None], axis=-1) - robot_radius - person_radius  # (K, H, P)
     is_t = jnp.arange(ppl.pos.shape[0]) == 0
     marg = jnp.where(is_t, p.target_margin_m, p.margin_m)
     dp = jnp.where(ppl.active, dp, 1e3)
     # walls and static discs
-    a, b = walls[:, :2], walls[:, 2:]
-    ab = b - a
     rel = xy[:, :, None, :] - a  # (K, H, S, 2)
     u = jnp.clip(jnp.sum(rel * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-9), 0.0, 1.0)
     dwall = jnp.linalg.norm(rel - u[..., None] * ab, axis=-1) - robot_radius
     dwall = jnp.where(wall_mask, dwall, 1e3)
-    discs = state.discs
     ddisc = jnp.linalg.norm(xy[:, :, None, :] - discs[:, :2], axis=-1) - robot_radius - discs[:, 2]
     ddisc = jnp.where(disc_mask, ddisc, 1e3)
     clear = jnp.concatenate([dp, dwall, ddisc], axis=-1)  # (K, H, N)
@@ -168,3 +268,20 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
     if goal_velocity:
         return jnp.stack([vg[k] / v_max, wg[k] / w_max])
     return jnp.stack([vv[k] / v_max, ww[k] / w_max])
+
+
+def predict_people(state: EnvState, phys: PhysicsParams, static: EnvStatic, steps: int
+                   ) -> tuple[jax.Array, jax.Array]:
+    """The people's positions and velocities (steps, P, 2) at 1..steps periods ahead: the simulator's crowd
+    model (:func:`attend_jax.sim.people_step`) rolled forward with the robot driving on at its current
+    command (its own pose integrated alongside), for ``DWAParams.model_predict``."""
+    from attend_jax.sim import people_step
+
+    def body(c: tuple, _: None) -> tuple:
+        ppl, tgt, pose = c
+        ppl, tgt = people_step(ppl, tgt, state.discs, pose, state.robot.cmd, phys, static)
+        pose = unicycle_step(pose, state.robot.cmd, phys.sim.dt)
+        return (ppl, tgt, pose), (ppl.pos, ppl.vel)
+
+    _, (pos, vel) = jax.lax.scan(body, (state.people, state.target, state.robot.pose), None, length=steps)
+    return pos, vel

@@ -132,26 +132,28 @@ class AttendEnv:
 
     def expert_action(self, state: EnvState, params: EnvParams, kind: str = "geometric") -> jax.Array:
         """(2,) action of a non-learned attendant for this scenario's user state (``combined``: the true
-        state), e.g. for demonstrations or expert labels of a learner.  ``kind`` (static):
+        state), e.g. for demonstrations or expert labels of a learner.  It attends the target's TRUE state at
+        every step in every scenario, as the deployed runtime does with a perfect classifier: in the ``sit``
+        scenario it walks beside the user on the way to the chair and takes the sitting spot once the user
+        sits (attending a walking user at the sitting spot, 1.3 m in front, walks into it).  ``kind`` (static):
         ``geometric`` (:mod:`attend_jax.baselines`), ``dwa`` (:mod:`attend_jax.dwa`) or ``dwa_goal`` (the DWA's
         chosen goal velocity instead of its acceleration-limited first command: a label for students)."""
-        from attend_jax.user_state import NAME_TO_STATE
-
-        scen = self.static.scenario
-        us = state.target.user_state if scen == "combined" else jnp.int32(NAME_TO_STATE[scen])
+        us = state.target.user_state
         rp = params.physics.robot
         if kind == "geometric":
             from attend_jax.baselines import geometric_action
 
             return geometric_action(state, us, rp.v_max, rp.w_max, self.static.n_beams)
         if kind in ("dwa", "dwa_goal"):
-            from attend_jax.dwa import dwa_action
+            from attend_jax.dwa import DEFAULT_DWA, dwa_action, predict_people
 
             ph, rw = params.physics, params.reward
             w = ph.world
+            pred = (predict_people(state, ph, self.static, DEFAULT_DWA.horizon_steps + DEFAULT_DWA.lead_steps)
+                    if DEFAULT_DWA.model_predict else None)
             return dwa_action(state, us, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
                               w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.window_m, rw.acc_t_thresh,
-                              rw.acc_r_thresh, goal_velocity=kind == "dwa_goal")
+                              rw.acc_r_thresh, goal_velocity=kind == "dwa_goal", pred=pred)
         from attend_jax.baselines import EXPERT_KINDS
 
         raise ValueError(f"expert kind: unknown {kind!r} ({' | '.join(EXPERT_KINDS)})")

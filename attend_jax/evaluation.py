@@ -129,6 +129,9 @@ def others_geometry(state: EnvState, robot_radius: jax.Array, person_radius: jax
 
 #: what a collision was with (``collision_with`` per case, :func:`attend_jax.sim.collision_kind`'s order)
 COLLISION_KINDS = ("none", "target", "other", "static")
+#: the target's scenario phases (:mod:`attend_jax.scenarios` PH_*), for ``failures_by_phase``
+#: plus "walk_on": walking again after a dwell
+PHASES = ("walk", "turn", "dwell", "stand_up", "done", "walk_on")
 
 
 def _per_case_init(k: int, n_others: int, terms: tuple[str, ...]) -> dict[str, Any]:
@@ -141,6 +144,7 @@ def _per_case_init(k: int, n_others: int, terms: tuple[str, ...]) -> dict[str, A
         "intrusions": jnp.zeros((k,), jnp.int32), "intrusion_steps": jnp.zeros((k,), jnp.int32),
         "zone_steps": jnp.zeros((k,), jnp.int32), "jerk_abs": jnp.zeros((k, 2), jnp.float32),
         "collision_with": jnp.zeros((k,), jnp.int32), "lost_outrun": zb,
+        "end_phase": jnp.full((k,), -1, jnp.int32),
     }
 
 
@@ -155,7 +159,8 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
     ``min_dist_m`` / ``min_clearance_m`` (K,) f32 (inf with no other person), ``intrusions`` /
     ``intrusion_steps`` / ``zone_steps`` (K,) i32, ``jerk_abs`` (K, 2) f32 sums, ``collision_with`` (K,) i32
     (index into :data:`COLLISION_KINDS` at the collision step), ``lost_outrun`` (K,) bool (lost while the
-    target's speed exceeded the robot's ``v_max``).  Pure; jit it.
+    target's speed exceeded the robot's ``v_max``), ``end_phase`` (K,) i32 (the target's scenario phase,
+    index into :data:`PHASES`, on the step that ended the case; -1 while running).  Pure; jit it.
     """
     k = keys.shape[0]
     phys = env_params.physics
@@ -204,6 +209,10 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
             "jerk_abs": acc["jerk_abs"] + lf[:, None] * jerk,
             "collision_with": jnp.where(live & info["collision"], ckind, acc["collision_with"]),
             "lost_outrun": acc["lost_outrun"] | (live & info["lost"] & outrun),
+            # the target's scenario phase on the step that ended the episode (where a failure happened)
+            "end_phase": jnp.where(live & (term | trunc), jnp.where(
+                (new.target.phase == 0) & (new.target.dwell_kind > 0), len(PHASES) - 1, new.target.phase),
+                acc["end_phase"]),
         }
         return {"obs": obs, "state": new, "acc": out, "inside": inside, "prev_a": a}, None
 
@@ -267,6 +276,9 @@ def summarise_protocol(per_case: dict[str, Any], dt: float) -> dict[str, Any]:
         "collision_with": {name: int(((np.asarray(pc["collision_with"]) == i) & flag["collision"]).sum())
                            for i, name in enumerate(COLLISION_KINDS) if name != "none"},
         "lost_target_faster_than_robot": int(np.asarray(pc["lost_outrun"], bool).sum()),
+        "failures_by_phase": {
+            o: {name: int((flag[o] & (np.asarray(pc["end_phase"]) == i)).sum()) for i, name in enumerate(PHASES)}
+            for o in ("collision", "lost")},
     }
 
 

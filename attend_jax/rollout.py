@@ -9,27 +9,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from attend_jax.baselines import geometric_action
 from attend_jax.config import Config
 from attend_jax.env import AttendEnv, EnvParams, make_env
-from attend_jax.user_state import UserState
 
 
 def make_policy(policy: str, env: AttendEnv, params: EnvParams) -> Any:
     """``geometric``, ``dwa`` or a directory with an exported policy -> fn(obs, state) -> action (2,)."""
-    phys = params.physics
-    if policy == "dwa":
-        return jax.jit(lambda obs, state: env.expert_action(state, params, "dwa"))
-    if policy == "geometric":
-        scen = env.static.scenario
-        fixed = {"walk": UserState.WALKING, "stand": UserState.STANDING, "sit": UserState.SITTING,
-                 "talk": UserState.TALKING}.get(scen)
-
-        def act(obs: jax.Array, state: Any) -> jax.Array:
-            us = state.target.user_state if fixed is None else jnp.int32(fixed)
-            return geometric_action(state, us, phys.robot.v_max, phys.robot.w_max, env.static.n_beams)
-
-        return jax.jit(act)
+    if policy in ("geometric", "dwa"):
+        # both attend the target's true user state (see AttendEnv.expert_action)
+        return jax.jit(lambda obs, state: env.expert_action(state, params, policy))
     from attend_jax.export import load_policy, run_policy
 
     p = Path(policy)

@@ -46,7 +46,7 @@ from attend_jax.params import EnvStatic, SimParams
 from attend_jax.perception import Detections, PerceptionParams, detect, init_tracks
 from attend_jax.robot import RobotParams, to_body_frame, unicycle_step, wrap_angle
 from attend_jax.social_force import SocialForceParams, integrate_people, social_force
-from attend_jax.types import EnvState, PeopleState, RobotState, WorldArrays
+from attend_jax.types import EnvState, PeopleState, RobotState, TargetState, WorldArrays
 from attend_jax.world import WALL_HEIGHT
 
 if TYPE_CHECKING:  # the MJX backend imports mujoco; the kinematic path never does
@@ -232,35 +232,45 @@ def reset_physics(key: jax.Array, p: PhysicsParams, static: EnvStatic, mjx_backe
     return state, sensing
 
 
+def people_step(people: PeopleState, target: TargetState, discs: jax.Array, robot_pose: jax.Array,
+                cmd: jax.Array, p: PhysicsParams, static: EnvStatic) -> tuple[PeopleState, TargetState]:
+    """Step 2-3 of the module docstring: everybody's intent, the social force (the robot at ``robot_pose``
+    driving at ``cmd``), integration and the target's scenario machine, over one period.  Also what the
+    DWA teacher rolls forward to predict the people (:mod:`attend_jax.dwa`)."""
+    w, sp = p.world, p.sim
+    ppl, gdir = crowd.walker_intent(people, w, sp)
+    tdir, t_walks = scenarios.target_intent(target, ppl.pos[0], sp)
+    gdir = gdir.at[0].set(tdir)
+    slot0 = jnp.arange(static.max_people) == 0
+    moving = (ppl.mode == crowd.MODE_WALK) | (slot0 & t_walks)
+    desired = jnp.where(moving, ppl.desired_speed, 0.0)
+    robot_vel = cmd[0] * jnp.stack([jnp.cos(robot_pose[2]), jnp.sin(robot_pose[2])])
+    acc = social_force(ppl.pos, ppl.vel, gdir, desired, ppl.active, w.walls, w.wall_mask, discs,
+                       w.disc_mask, robot_pose[:2], robot_vel, static.repelled_by_robot, p.social,
+                       feels_robot=~slot0 | static.target_repelled_by_robot)
+    held0 = scenarios.target_held(target)
+    frozen = ~ppl.active | (slot0 & held0)
+    vmax = sp.vmax_factor * ppl.desired_speed
+    pos, vel = integrate_people(ppl.pos, ppl.vel, acc, vmax, sp.dt, frozen)
+    ppl = ppl.replace(pos=pos, vel=vel)
+    ppl = ppl.replace(yaw=crowd.update_yaw(ppl, held0))
+    target, ppl = scenarios.target_update(target, ppl, sp, static)
+    return ppl, target
+
+
 def physics_step(key: jax.Array, state: EnvState, cmd: jax.Array, p: PhysicsParams, static: EnvStatic,
                  mjx_backend: MJXBackend | None = None) -> tuple[EnvState, Sensing, Events]:
     """Advance one control period with the robot command ``cmd`` = (v [m/s], omega [rad/s]).
 
     ``mjx_backend`` (required iff ``static.backend == "mjx"``) steps ``state.mjx_data`` (module docstring)."""
-    w, sp = p.world, p.sim
+    sp = p.sim
     use_mjx = _check_backend(static, mjx_backend)
     k_sense, _ = jax.random.split(key)
     dt = sp.dt
     # kinematic: the robot's new pose; mjx: the prediction the people's social force reacts to
     pose = unicycle_step(state.robot.pose, cmd, dt)
 
-    ppl, gdir = crowd.walker_intent(state.people, w, sp)
-    tdir, t_walks = scenarios.target_intent(state.target, ppl.pos[0], sp)
-    gdir = gdir.at[0].set(tdir)
-    slot0 = jnp.arange(static.max_people) == 0
-    moving = (ppl.mode == crowd.MODE_WALK) | (slot0 & t_walks)
-    desired = jnp.where(moving, ppl.desired_speed, 0.0)
-    robot_vel = cmd[0] * jnp.stack([jnp.cos(pose[2]), jnp.sin(pose[2])])
-    acc = social_force(ppl.pos, ppl.vel, gdir, desired, ppl.active, w.walls, w.wall_mask, state.discs,
-                       w.disc_mask, pose[:2], robot_vel, static.repelled_by_robot, p.social,
-                       feels_robot=~slot0 | static.target_repelled_by_robot)
-    held0 = scenarios.target_held(state.target)
-    frozen = ~ppl.active | (slot0 & held0)
-    vmax = sp.vmax_factor * ppl.desired_speed
-    pos, vel = integrate_people(ppl.pos, ppl.vel, acc, vmax, dt, frozen)
-    ppl = ppl.replace(pos=pos, vel=vel)
-    ppl = ppl.replace(yaw=crowd.update_yaw(ppl, held0))
-    target, ppl = scenarios.target_update(state.target, ppl, sp, static)
+    ppl, target = people_step(state.people, state.target, state.discs, pose, cmd, p, static)
 
     mjx_data = None
     if use_mjx:

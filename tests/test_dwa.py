@@ -100,3 +100,38 @@ def test_goal_velocity_label_is_where_the_first_command_heads() -> None:
             # the first command is the goal velocity approached at the acceleration limits
             step = np.array([d.acc_v, d.acc_w]) * dt
             np.testing.assert_allclose(first, np.asarray(cmd) + np.clip(g - np.asarray(cmd), -step, step), atol=1e-5)
+
+
+def test_people_prediction_is_the_simulator_rolled_forward() -> None:
+    # predict_people's first step is exactly the simulator's people update for the robot's current command
+    # (oracle: physics_step), and later steps keep rolling the same model (the target keeps walking its plan)
+    from attend_jax.dwa import predict_people
+    from attend_jax.sim import physics_step
+
+    env, params, reset, _, _ = _env(crowd=6)
+    _, st = reset(jax.random.key(3), params)
+    st = st.replace(robot=st.robot.replace(cmd=jnp.array([0.5, 0.2], jnp.float32)))
+    pos, vel = jax.jit(lambda s: predict_people(s, params.physics, env.static, 5))(st)
+    assert pos.shape == (5,) + st.people.pos.shape and vel.shape == pos.shape
+    new, _, _ = jax.jit(lambda k, s: physics_step(k, s, s.robot.cmd, params.physics, env.static))(
+        jax.random.key(0), st)
+    np.testing.assert_allclose(np.asarray(pos[0]), np.asarray(new.people.pos), atol=1e-5)
+    np.testing.assert_allclose(np.asarray(vel[0]), np.asarray(new.people.vel), atol=1e-5)
+    # the walking target moves on every predicted step
+    steps = np.linalg.norm(np.diff(np.asarray(pos[:, 0]), axis=0), axis=-1)
+    assert np.all(steps > 0.01)
+
+
+@pytest.mark.parametrize("mode", ["constant", "plan", "model"])
+def test_every_prediction_mode_gives_a_valid_action(mode: str) -> None:
+    from attend_jax.dwa import dwa_action, predict_people
+
+    env, params, reset, _, _ = _env(crowd=4)
+    _, st = reset(jax.random.key(4), params)
+    d = DWAParams(plan_aware=mode != "constant", model_predict=mode == "model")
+    ph, rp, rw, w = params.physics, params.physics.robot, params.reward, params.physics.world
+    pred = predict_people(st, ph, env.static, d.horizon_steps + d.lead_steps) if mode == "model" else None
+    a = dwa_action(st, st.target.user_state, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
+                   w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.window_m, rw.acc_t_thresh, rw.acc_r_thresh,
+                   p=d, pred=pred)
+    assert a.shape == (2,) and bool(jnp.all(jnp.isfinite(a))) and bool(jnp.all(jnp.abs(a) <= 1.0 + 1e-6))

@@ -79,6 +79,7 @@ def _per_case() -> dict:
         "intrusions": np.array([1, 2, 0, 0], np.int32), "intrusion_steps": np.array([10, 20, 0, 0], np.int32),
         "zone_steps": np.array([50, 0, 5, 233], np.int32), "jerk_abs": np.tile(f(1.0, 2.0), (4, 1)) * 144,
         "collision_with": np.array([0, 2, 1, 0], np.int32), "lost_outrun": b(0, 0, 1, 0),
+        "end_phase": np.array([4, 0, 5, -1], np.int32),
     }
 
 
@@ -98,6 +99,8 @@ def test_summary_from_hand_made_cases():
     assert r["mean_abs_jerk"] == pytest.approx({"linear_m_s3": 1.0, "angular_rad_s3": 2.0})
     assert r["collision_with"] == {"target": 1, "other": 1, "static": 0}
     assert r["lost_target_faster_than_robot"] == 1
+    zero = dict.fromkeys(("walk", "turn", "dwell", "stand_up", "done", "walk_on"), 0)
+    assert r["failures_by_phase"] == {"collision": {**zero, "walk": 1, "walk_on": 1}, "lost": {**zero, "walk_on": 1}}
     json.dumps(r, allow_nan=False)
 
 
@@ -179,6 +182,7 @@ def test_robot_placed_on_a_person_collides_at_once(proto):
     pc = jax.device_get(proto.run(keys, obs, states))
     assert bool(pc["collision"][0]) and int(pc["length"][0]) == 1 and bool(pc["ended"][0])
     assert int(pc["collision_with"][0]) == 1  # the target
+    assert int(pc["end_phase"][0]) == 0  # walking (no dwell yet)
     assert pc["reward_terms"]["episode_end"][0] == pytest.approx(-10.0)
     r = proto.report(pc)
     assert r["collision"] >= 1 and r["goal"] + r["time_limit"] + r["unfinished"] <= K - 1
