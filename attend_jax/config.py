@@ -151,6 +151,13 @@ class ObsConfig:
     oi_height: int = 32  # static: rows of the panoramic image
     oi_camera_height_m: float = 1.0  # m, virtual camera height for OI
     oi_vfov_deg: float = 60.0  # deg, vertical field of view of the OI camera
+    # static: LDM / LM get a 4th channel, the robot's own motion: the path that its front point (robot.radius
+    # ahead of its centre) would trace over t_pred_s at the current command (v, omega), drawn ego_mark_m wide
+    # on each side and distance-transformed like the other channels.  The paper's maps show where the people
+    # will be but not how the robot itself moves, so a memoryless policy cannot know its own velocity
+    ego_motion: bool = False
+    ego_mark_m: float = 0.1  # m, half-width of the ego-motion trace
+    ego_segments: int = 5  # static: straight pieces approximating the trace's arc
 
 
 @dataclass(frozen=True)

@@ -99,7 +99,7 @@ class AttendEnv:
         self.action_size = 2
         self.observation_shape = observations.observation_shape(
             static.obs_kind, static.resolution, static.n_beams, static.k_others, static.oi_height,
-            static.oi_width)
+            static.oi_width, static.ego_motion)
 
     # -- pieces --------------------------------------------------------------------------------------------
     def observe(self, state: EnvState, sensing: Sensing, params: EnvParams) -> jax.Array:
@@ -113,13 +113,14 @@ class AttendEnv:
         inputs = observations.ObsInputs(
             ranges=sensing.ranges, hit_kind=sensing.hit_kind, hit_height=sensing.hit_height, hit_xy=hit_xy,
             hit_valid=hit_valid, target_pos=rel[0], target_vel=relv[0], target_valid=det.valid[0],
-            others_pos=rel[1:], others_vel=relv[1:], others_valid=det.valid[1:],
+            others_pos=rel[1:], others_vel=relv[1:], others_valid=det.valid[1:], robot_cmd=state.robot.cmd,
         )
+        ego = (params.physics.robot.radius, s.ego_mark_m, s.ego_segments) if s.ego_motion else None
         return observations.build_observation(
             s.obs_kind, inputs, resolution=s.resolution, window_m=sp.window_m, t_pred_s=sp.t_pred_s,
             person_radius=sp.person_radius, max_range=sp.lidar_max_range, k_others=s.k_others,
             oi_height=s.oi_height, oi_width=s.oi_width, oi_camera_height_m=sp.oi_camera_height_m,
-            oi_vfov_deg=sp.oi_vfov_deg)
+            oi_vfov_deg=sp.oi_vfov_deg, ego=ego)
 
     def reward_terms(self, state: EnvState, collision: jax.Array, lost: jax.Array,
                      params: EnvParams) -> dict[str, jax.Array]:

@@ -343,6 +343,27 @@ def capsule_union(
     return best <= r2
 
 
+def ego_trace_points(cmd: jax.Array, t_pred_s: float, front_m: float, segments: int) -> jax.Array:
+    """(segments + 1, 2) robot-frame points [m] of the robot's front point (``front_m`` ahead of its centre)
+    at ``k / segments * t_pred_s``, k = 0..segments, driving the command ``cmd`` = (v [m/s], omega [rad/s])
+    exactly along its arc from the robot's current pose (the window's centre, heading +x)."""
+    from attend_jax.robot import unicycle_step
+
+    t = jnp.linspace(0.0, t_pred_s, segments + 1, dtype=jnp.float32)
+    poses = jax.vmap(lambda dt: unicycle_step(jnp.zeros(3, jnp.float32), cmd.astype(jnp.float32), dt))(t)
+    return poses[:, :2] + front_m * jnp.stack([jnp.cos(poses[:, 2]), jnp.sin(poses[:, 2])], -1)
+
+
+def ego_motion_map(cmd: jax.Array, resolution: int, window_m: float, t_pred_s: float, front_m: float,
+                   mark_m: float, segments: int) -> jax.Array:
+    """(N, N) bool: the cells within ``mark_m`` of the trace of :func:`ego_trace_points` (the robot's own
+    motion channel, ``obs.ego_motion``): a short mark just ahead at rest, a line forward when driving, an
+    arc around the centre when turning on the spot."""
+    pts = ego_trace_points(cmd, t_pred_s, front_m, segments)
+    seg_vel = (pts[1:] - pts[:-1]) / jnp.float32(t_pred_s)  # capsule_union sweeps p -> p + v t_pred
+    return capsule_union(pts[:-1], seg_vel, jnp.ones((segments,), bool), resolution, window_m, t_pred_s, mark_m)
+
+
 def ldm(maps: jax.Array) -> jax.Array:
     """Local distance maps (LDM) from the binary maps.
 

@@ -15,6 +15,9 @@ kind        shape                                 values
 ``oi``      (3, oi_height, oi_width) float32      {0, 1}: one-hot obstacle / target / other panorama
 ==========  ====================================  ==========================================================
 
+With ``obs.ego_motion`` the map kinds carry a 4th channel, (4, N, N): the robot's own motion at its current
+command (:func:`attend_jax.maps.ego_motion_map`), binary for LM, distance-transformed for LDM.
+
 OI rendering (a panoramic camera at ``oi_camera_height_m`` above the floor)
 --------------------------------------------------------------------------
 Column ``c`` looks at robot-frame azimuth ``phi_c = 2 pi c / W`` (column 0 straight ahead, increasing to the
@@ -54,14 +57,16 @@ class ObsInputs:
     others_pos: jax.Array  # (K_all, 2) m
     others_vel: jax.Array  # (K_all, 2) m/s
     others_valid: jax.Array  # (K_all,) bool
+    robot_cmd: jax.Array | None = None  # (2,) m/s, rad/s, the command the robot is executing (ego motion)
 
 
 def observation_shape(
-    kind: str, resolution: int, n_beams: int, k_others: int, oi_height: int, oi_width: int
+    kind: str, resolution: int, n_beams: int, k_others: int, oi_height: int, oi_width: int,
+    ego_motion: bool = False,
 ) -> tuple[int, ...]:
-    """Static shape of one env's observation of ``kind``."""
+    """Static shape of one env's observation of ``kind`` (``ego_motion``: LDM / LM with a 4th channel)."""
     if kind in ("ldm", "lm"):
-        return (3, resolution, resolution)
+        return (4 if ego_motion else 3, resolution, resolution)
     if kind == "lid":
         return (n_beams + 4 + 4 * k_others,)
     if kind == "oi":
@@ -69,8 +74,14 @@ def observation_shape(
     raise ValueError(f"obs kind: {kind!r} is not one of {KINDS}")
 
 
-def _maps(inp: ObsInputs, resolution: int, window_m: float, t_pred_s: float, person_radius: float) -> jax.Array:
-    return maps_lib.local_maps(
+#: (front_m [m], mark_m [m], segments) of the ego-motion channel (``obs.ego_motion``; robot.radius,
+#: obs.ego_mark_m, obs.ego_segments), or None without it
+Ego = tuple[float, float, int] | None
+
+
+def _maps(inp: ObsInputs, resolution: int, window_m: float, t_pred_s: float, person_radius: float,
+          ego: Ego = None) -> jax.Array:
+    m = maps_lib.local_maps(
         inp.hit_xy,
         inp.hit_valid,
         inp.target_pos,
@@ -84,20 +95,28 @@ def _maps(inp: ObsInputs, resolution: int, window_m: float, t_pred_s: float, per
         t_pred_s,
         person_radius,
     )
+    if ego is None:
+        return m
+    front_m, mark_m, segments = ego
+    own = maps_lib.ego_motion_map(inp.robot_cmd, resolution, window_m, t_pred_s, front_m, mark_m, segments)
+    return jnp.concatenate([m, own[None]], axis=0)
 
 
 def lm_observation(
-    inp: ObsInputs, resolution: int, window_m: float = 2.5, t_pred_s: float = 1.0, person_radius: float = 0.25
+    inp: ObsInputs, resolution: int, window_m: float = 2.5, t_pred_s: float = 1.0, person_radius: float = 0.25,
+    ego: Ego = None,
 ) -> jax.Array:
-    """LM: (3, N, N) float32 in {0, 1}, the binary local maps."""
-    return _maps(inp, resolution, window_m, t_pred_s, person_radius).astype(jnp.float32)
+    """LM: (3, N, N) float32 in {0, 1}, the binary local maps (4 channels with ``ego``)."""
+    return _maps(inp, resolution, window_m, t_pred_s, person_radius, ego).astype(jnp.float32)
 
 
 def ldm_observation(
-    inp: ObsInputs, resolution: int, window_m: float = 2.5, t_pred_s: float = 1.0, person_radius: float = 0.25
+    inp: ObsInputs, resolution: int, window_m: float = 2.5, t_pred_s: float = 1.0, person_radius: float = 0.25,
+    ego: Ego = None,
 ) -> jax.Array:
-    """LDM: (3, N, N) float32 in [0, sqrt(2)], exact EDT / N of each local map, empty channel = sqrt(2)."""
-    return maps_lib.ldm(_maps(inp, resolution, window_m, t_pred_s, person_radius))
+    """LDM: (3, N, N) float32 in [0, sqrt(2)], exact EDT / N of each local map, empty channel = sqrt(2)
+    (4 channels with ``ego``: the robot's own motion, :func:`attend_jax.maps.ego_motion_map`)."""
+    return maps_lib.ldm(_maps(inp, resolution, window_m, t_pred_s, person_radius, ego))
 
 
 def _track_features(pos: jax.Array, vel: jax.Array, valid: jax.Array, pos_scale_m, vel_scale_mps) -> jax.Array:
@@ -170,14 +189,16 @@ def build_observation(
     oi_vfov_deg: float = 60.0,
     pos_scale_m: float = 5.0,
     vel_scale_mps: float = 2.0,
+    ego: Ego = None,
 ) -> jax.Array:
     """Dispatch on the static ``kind``; shape ``observation_shape(kind, ...)``.  The arguments mirror
     ``ObsConfig`` (resolution, k_others, oi_*, window_m, t_pred_s), ``LidarConfig.max_range`` and
-    ``PeopleConfig.radius``."""
+    ``PeopleConfig.radius``; ``ego`` (static) adds the own-motion channel to LDM / LM (``obs.ego_motion``,
+    from ``inputs.robot_cmd``)."""
     if kind == "ldm":
-        return ldm_observation(inputs, resolution, window_m, t_pred_s, person_radius)
+        return ldm_observation(inputs, resolution, window_m, t_pred_s, person_radius, ego)
     if kind == "lm":
-        return lm_observation(inputs, resolution, window_m, t_pred_s, person_radius)
+        return lm_observation(inputs, resolution, window_m, t_pred_s, person_radius, ego)
     if kind == "lid":
         return lid_observation(inputs, k_others, max_range, pos_scale_m, vel_scale_mps)
     if kind == "oi":

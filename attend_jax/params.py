@@ -34,6 +34,9 @@ class EnvStatic:
     oi_height: int
     oi_width: int
     plan_len: int  # Mt, padded target plan length (route + two detours of two points)
+    ego_motion: bool = False  # obs.ego_motion: LDM / LM carry the robot's own-motion channel
+    ego_mark_m: float = 0.1  # m, obs.ego_mark_m
+    ego_segments: int = 5  # obs.ego_segments
     #: robot physics + LIDAR backend (``sim.backend``): "kinematic" = exact unicycle, disc-overlap collision and
     #: the analytic raycast; "mjx" = MuJoCo MJX rigid body, contacts and ``mjx.ray`` (the compiled model is not
     #: part of this hashable record: :class:`attend_jax.env.AttendEnv` holds it and passes it to the sim).
@@ -47,7 +50,8 @@ class EnvStatic:
             target_repelled_by_robot=cfg.people.target_repelled_by_robot,
             perception=cfg.perception.enabled, obs_kind=cfg.obs.kind, resolution=cfg.obs.resolution,
             k_others=cfg.obs.k_others, oi_height=cfg.obs.oi_height, oi_width=cfg.obs.oi_width,
-            plan_len=cfg.env.max_route_points + 4, backend=cfg.sim.backend,
+            plan_len=cfg.env.max_route_points + 4, backend=cfg.sim.backend, ego_motion=cfg.obs.ego_motion,
+            ego_mark_m=cfg.obs.ego_mark_m, ego_segments=cfg.obs.ego_segments,
         )
 
 

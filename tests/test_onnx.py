@@ -38,6 +38,7 @@ def _export(out: Path, network: str, kind: str, shape: tuple[int, ...], state: s
     [
         ("conv_small", "ldm", (3, 50, 50)),
         ("conv_small", "ldm", (3, 38, 38)),  # edge padding before the pool
+        ("conv_small", "ldm", (4, 50, 50)),  # obs.ego_motion: the own-motion channel
         ("conv_small", "oi", (3, 32, 360)),
         ("conv_strided", "lm", (3, 25, 25)),  # overlapping strided convs
         ("pool_mlp", "ldm", (3, 75, 75)),

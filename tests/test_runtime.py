@@ -23,23 +23,28 @@ from attend_jax.user_state import UserState
 N_BEAMS = 720
 
 
-def make_policy(out: Path, state: str, kind: str = "ldm", resolution: int = 50, seed: int = 0) -> None:
-    """A random pool + MLP policy written with the production exporter (numpy params, no JAX)."""
-    shape = (3, resolution, resolution) if kind != "lid" else (N_BEAMS + 4 + 20,)
+def make_policy(out: Path, state: str, kind: str = "ldm", resolution: int = 50, seed: int = 0,
+                channels: int = 3) -> None:
+    """A random pool + MLP policy written with the production exporter (numpy params, no JAX); ``channels``
+    4 = a map input with the ego-motion channel (obs.ego_motion)."""
+    shape = (channels, resolution, resolution) if kind != "lid" else (N_BEAMS + 4 + 20,)
     spec = SimpleNamespace(
         trunk=({"kind": "pool", "factor": 5}, {"kind": "flatten"}, {"kind": "dense", "features": 16})
         if kind != "lid" else ({"kind": "dense", "features": 16},),
         head_hidden=8, map_input=kind != "lid")
     rng = np.random.default_rng(seed)
-    n_in = 3 * math.ceil(resolution / 5) ** 2 if kind != "lid" else shape[0]
+    n_in = channels * math.ceil(resolution / 5) ** 2 if kind != "lid" else shape[0]
     params = {"params": {
         "trunk": {("dense2" if kind != "lid" else "dense0"): {"kernel": rng.normal(0, 0.3, (n_in, 16)),
                                                                "bias": rng.normal(0, 0.1, 16)}},
         "hidden": {"kernel": rng.normal(0, 0.5, (16, 8)), "bias": rng.normal(0, 0.1, 8)},
         "out": {"kernel": rng.normal(0, 1.0, (8, 2)), "bias": np.zeros(2)},
     }}
-    cfg = SimpleNamespace(train=SimpleNamespace(network="test"), obs=SimpleNamespace(resolution=resolution, window_m=2.5),
-                          robot=SimpleNamespace(v_max=1.2, w_max=math.pi / 2), env=SimpleNamespace(user_state=state))
+    cfg = SimpleNamespace(train=SimpleNamespace(network="test"),
+                          obs=SimpleNamespace(resolution=resolution, window_m=2.5, ego_mark_m=0.1, ego_segments=5,
+                                              t_pred_s=1.0),
+                          robot=SimpleNamespace(v_max=1.2, w_max=math.pi / 2, radius=0.3),
+                          env=SimpleNamespace(user_state=state))
     assert layer_table(spec, shape)[-1]["type"] == "dense"
     export_policy(out, spec, params, cfg, shape, kind)
 
@@ -150,6 +155,37 @@ def test_decision_matches_jax_observation_and_actor(policy_dir):
     v, w, _ = SafetyLayer(rt.safety.params).filter(float(req[0]), float(req[1]), np.asarray(inp.hit_xy),
                                                    np.asarray(inp.hit_valid))
     np.testing.assert_allclose(cmd, [v, w], atol=1e-5)
+
+
+def test_ego_policy_sees_the_command_it_is_executing(tmp_path):
+    """A 4-channel (obs.ego_motion) policy: the runtime's 4th channel is the JAX ego-motion map of the command
+    it output on the previous step (the one the robot executes), and its decision uses it."""
+    import jax
+    import jax.numpy as jnp
+
+    from attend_jax import observations as obs_jax
+
+    make_policy(tmp_path / "walk", "walk", channels=4)
+    rt = AttendantRuntime.load(tmp_path, RuntimeConfig(temporal=False))
+    assert rt.state_policy[UserState.WALKING].ego == {"front_m": 0.3, "mark_m": 0.1, "segments": 5, "t_pred_s": 1.0}
+    scan, tr = wall_scan(2.0), tracks(target_vel=(0.8, 0.1))
+    cmds = []
+    for k in range(3):
+        cmd, s, info = rt.step(scan, tr, 7, 0.1 * k)
+        assert info["reason"] is None and info["policy"] == "walk"
+        cmds.append(cmd)
+    c, sn = beam_dirs(N_BEAMS)
+    r = np.clip(scan, 0.05, 20.0).astype(np.float32)
+    inp = obs_jax.ObsInputs(
+        ranges=jnp.asarray(r), hit_kind=jnp.zeros(N_BEAMS, jnp.int32), hit_height=jnp.zeros(N_BEAMS),
+        hit_xy=jnp.asarray(np.stack([r * c, r * sn], -1)), hit_valid=jnp.asarray(r < 20.0),
+        target_pos=jnp.asarray(tr["pos"][0], jnp.float32), target_vel=jnp.asarray(tr["vel"][0], jnp.float32),
+        target_valid=jnp.asarray(True), others_pos=jnp.zeros((0, 2)), others_vel=jnp.zeros((0, 2)),
+        others_valid=jnp.zeros(0, bool), robot_cmd=jnp.asarray(cmds[1], jnp.float32))
+    obs = np.asarray(jax.jit(lambda x: obs_jax.build_observation("ldm", x, resolution=50, ego=(0.3, 0.1, 5)))(inp))
+    assert obs.shape == (4, 50, 50) and abs(cmds[1][0]) > 1e-3
+    req = PolicyRunner.load(tmp_path / "walk").command(obs)
+    np.testing.assert_allclose(info["requested"], req, atol=1e-5 * 1.6)
 
 
 def test_temporal_filter_matches_offline_sequence(policy_dir):

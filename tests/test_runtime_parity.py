@@ -179,3 +179,66 @@ def test_numpy_actor_matches_jax_actor(tmp_path, kind, resolution):
     runner = PolicyRunner.load(tmp_path)
     np.testing.assert_allclose(runner.act_batch(obs), want, atol=1e-5, rtol=0)
     np.testing.assert_allclose(runner.act(obs[0]), want[0], atol=1e-5, rtol=0)
+
+
+# --------------------------------------------------------------------------------------------------------
+# The ego-motion channel (obs.ego_motion): numpy == JAX, and both == a brute-force geometric oracle
+# --------------------------------------------------------------------------------------------------------
+
+
+def _brute_ego(cmd, n: int, front: float = 0.3, mark: float = 0.1, t_pred: float = 1.0, samples: int = 4001):
+    """Cells whose centre lies within ``mark`` of the densely sampled exact arc of the front point."""
+    v, w = float(cmd[0]), float(cmd[1])
+    t = np.linspace(0.0, t_pred, samples)
+    th = w * t
+    if abs(w) < 1e-9:
+        x, y = v * t, np.zeros_like(t)
+    else:
+        x, y = v / w * np.sin(th), v / w * (1.0 - np.cos(th))
+    px, py = x + front * np.cos(th), y + front * np.sin(th)
+    cell = 2.5 / n
+    cx = 1.25 - (np.arange(n) + 0.5) * cell  # row centres (x)
+    cy = 1.25 - (np.arange(n) + 0.5) * cell  # column centres (y)
+    d2 = (cx[:, None, None] - px) ** 2 + (cy[None, :, None] - py) ** 2
+    return d2.min(-1) <= mark**2
+
+
+@pytest.mark.parametrize("resolution", [25, 50, 100])
+def test_ego_motion_map_numpy_equals_jax_and_the_arc(resolution):
+    rng = np.random.default_rng(resolution)
+    cmds = np.concatenate([rng.uniform([-0.3, -1.6], [1.2, 1.6], (200, 2)),
+                           [[0.0, 0.0], [1.2, 0.0], [0.0, 1.57], [0.0, -1.57], [0.5, 1e-8]]]).astype(np.float32)
+    want = np.asarray(jax.jit(jax.vmap(lambda c: maps_jax.ego_motion_map(c, resolution, 2.5, 1.0, 0.3, 0.1, 5)))(
+        jnp.asarray(cmds)))
+    for i, c in enumerate(cmds):
+        np.testing.assert_array_equal(maps_np.ego_motion_map(c, resolution, 2.5, 1.0, 0.3, 0.1, 5), want[i])
+    # five chords of the arc: against the exact arc, only cells at the mark's edge (the chord's sagitta,
+    # <= 1.6 cm here) may differ; straight commands are exact
+    for i, c in enumerate(cmds[:40]):
+        brute = _brute_ego(c, resolution)
+        assert np.count_nonzero(brute != want[i]) <= max(2, 0.25 * brute.sum()), f"cmd {c}"
+    # straight ahead: exact, except that at N = 25 two columns of cell centres lie exactly mark_m (0.1 m)
+    # from the line, where float rounding decides
+    ties = 2 * resolution if resolution == 25 else 0
+    assert np.count_nonzero(want[-4] != _brute_ego([1.2, 0.0], resolution)) <= ties
+    assert want[-3].any() and not np.array_equal(want[-3], want[-2])  # turning left differs from right
+    assert not np.array_equal(want[-5], want[-4])  # at rest differs from driving
+
+
+def test_ego_observation_numpy_equals_jax():
+    sc = random_scenes(np.random.default_rng(11), 60)
+    sc["robot_cmd"] = np.random.default_rng(12).uniform([-0.3, -1.6], [1.2, 1.6], (60, 2)).astype(np.float32)
+    ego = (0.3, 0.1, 5)
+    for kind in ("ldm", "lm"):
+        want = np.asarray(jax.jit(jax.vmap(lambda x: obs_jax.build_observation(kind, x, resolution=50, ego=ego)))(
+            jax_inputs(sc)))
+        assert want.shape == (60, 4, 50, 50) == (60,) + obs_jax.observation_shape(kind, 50, N_BEAMS, 5, 32, 360, True)
+        got = np.stack([obs_np.build_observation(kind, np_inputs(sc, i), (4, 50, 50)) for i in range(60)])
+        np.testing.assert_array_equal(got[:, 3], want[:, 3])
+        # channels 0-2 go through the whole jitted builder here, where XLA may round a hit point lying on a
+        # cell edge the other way than numpy (test_local_maps_and_ldm_match_jax checks them cell for cell)
+        assert np.count_nonzero(got[:, :3] != want[:, :3]) <= 1e-4 * got[:, :3].size
+        # the first three channels are the plain maps
+        plain = np.asarray(jax.jit(jax.vmap(lambda x: obs_jax.build_observation(kind, x, resolution=50)))(
+            jax_inputs(sc)))
+        np.testing.assert_array_equal(want[:, :3], plain)

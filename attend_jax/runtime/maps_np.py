@@ -174,6 +174,30 @@ def local_maps(
     return out
 
 
+def ego_trace_points(cmd: np.ndarray, t_pred_s: float, front_m: float, segments: int) -> np.ndarray:
+    """(segments + 1, 2) float32 robot-frame points of the robot's front point over t_pred_s at ``cmd`` =
+    (v, omega), the exact arc (numpy twin of ``maps.ego_trace_points`` and ``robot.unicycle_step``)."""
+    v, w = F32(cmd[0]), F32(cmd[1])
+    t = np.linspace(0.0, t_pred_s, segments + 1, dtype=F32)
+    small = abs(float(w)) < 1e-6  # robot._W_EPS
+    th = w * t
+    if small:
+        x, y = v * t * np.cos(F32(0.5) * w * t), v * t * np.sin(F32(0.5) * w * t)
+    else:
+        x, y = v / w * np.sin(th), -v / w * (np.cos(th) - F32(1.0))
+    th = np.angle(np.exp(1j * th.astype(np.float64))).astype(F32)  # wrapped, as the JAX pose
+    return np.stack([x + F32(front_m) * np.cos(th), y + F32(front_m) * np.sin(th)], -1).astype(F32)
+
+
+def ego_motion_map(cmd: np.ndarray, resolution: int, window_m: float, t_pred_s: float, front_m: float,
+                   mark_m: float, segments: int) -> np.ndarray:
+    """(N, N) bool: cells within ``mark_m`` of the ego-motion trace (numpy twin of ``maps.ego_motion_map``)."""
+    pts = ego_trace_points(np.asarray(cmd, F32), t_pred_s, front_m, segments)
+    vel = (pts[1:] - pts[:-1]) / F32(t_pred_s)
+    return rasterise_capsules(pts[:-1], vel, np.ones(segments, bool), resolution, window_m, t_pred_s,
+                              mark_m).any(axis=0)
+
+
 def ldm(maps: np.ndarray) -> np.ndarray:
     """(C, N, N) bool -> (C, N, N) float32 in [0, sqrt(2)]: EDT / N per channel, empty channel = sqrt(2)."""
     maps = np.asarray(maps, bool)

@@ -35,6 +35,7 @@ class ObsInputsNp:
     others_pos: np.ndarray  # (K, 2) float32 m
     others_vel: np.ndarray  # (K, 2) float32 m/s
     others_valid: np.ndarray  # (K,) bool
+    robot_cmd: np.ndarray | None = None  # (2,) m/s, rad/s, the command being executed (ego-motion channel)
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,9 @@ class ObsParams:
     oi_vfov_deg: float = 60.0  # deg, OI vertical field of view
     pos_scale_m: float = 5.0  # m, LID position normalisation
     vel_scale_mps: float = 2.0  # m/s, LID velocity normalisation
+    ego_front_m: float = 0.3  # m, robot.radius: the ego-motion trace starts this far ahead (4-channel maps)
+    ego_mark_m: float = 0.1  # m, obs.ego_mark_m
+    ego_segments: int = 5  # obs.ego_segments
 
 
 def beam_dirs(n_beams: int) -> tuple[np.ndarray, np.ndarray]:
@@ -67,20 +71,26 @@ def scan_points(ranges: np.ndarray, cos_sin: tuple[np.ndarray, np.ndarray] | Non
     return np.stack([r * c, r * s], axis=-1)
 
 
-def _maps(inp: ObsInputsNp, resolution: int, p: ObsParams) -> np.ndarray:
-    return maps_np.local_maps(inp.hit_xy, inp.hit_valid, inp.target_pos, inp.target_vel, inp.target_valid,
-                              inp.others_pos, inp.others_vel, inp.others_valid, resolution, p.window_m,
-                              p.t_pred_s, p.person_radius)
+def _maps(inp: ObsInputsNp, resolution: int, p: ObsParams, ego: bool = False) -> np.ndarray:
+    m = maps_np.local_maps(inp.hit_xy, inp.hit_valid, inp.target_pos, inp.target_vel, inp.target_valid,
+                           inp.others_pos, inp.others_vel, inp.others_valid, resolution, p.window_m,
+                           p.t_pred_s, p.person_radius)
+    if not ego:
+        return m
+    cmd = np.zeros(2, F32) if inp.robot_cmd is None else np.asarray(inp.robot_cmd, F32)
+    own = maps_np.ego_motion_map(cmd, resolution, p.window_m, p.t_pred_s, p.ego_front_m, p.ego_mark_m,
+                                 p.ego_segments)
+    return np.concatenate([m, own[None]], axis=0)
 
 
-def lm_observation(inp: ObsInputsNp, resolution: int, p: ObsParams = ObsParams()) -> np.ndarray:
-    """LM: (3, N, N) float32 in {0, 1}."""
-    return _maps(inp, resolution, p).astype(F32)
+def lm_observation(inp: ObsInputsNp, resolution: int, p: ObsParams = ObsParams(), ego: bool = False) -> np.ndarray:
+    """LM: (3, N, N) float32 in {0, 1} (4 channels with ``ego``: the robot's own motion)."""
+    return _maps(inp, resolution, p, ego).astype(F32)
 
 
-def ldm_observation(inp: ObsInputsNp, resolution: int, p: ObsParams = ObsParams()) -> np.ndarray:
-    """LDM: (3, N, N) float32 in [0, sqrt(2)]."""
-    return maps_np.ldm(_maps(inp, resolution, p))
+def ldm_observation(inp: ObsInputsNp, resolution: int, p: ObsParams = ObsParams(), ego: bool = False) -> np.ndarray:
+    """LDM: (3, N, N) float32 in [0, sqrt(2)] (4 channels with ``ego``)."""
+    return maps_np.ldm(_maps(inp, resolution, p, ego))
 
 
 def _track_features(pos: np.ndarray, vel: np.ndarray, valid: np.ndarray, p: ObsParams) -> np.ndarray:
@@ -126,11 +136,12 @@ def oi_observation(inp: ObsInputsNp, oi_height: int, oi_width: int, p: ObsParams
 
 
 def build_observation(kind: str, inp: ObsInputsNp, shape: tuple[int, ...], p: ObsParams = ObsParams()) -> np.ndarray:
-    """The observation of ``kind`` with the policy's input ``shape`` ((3, N, N), (3, H, W) or (n,))."""
+    """The observation of ``kind`` with the policy's input ``shape`` ((3, N, N), (3, H, W) or (n,); a map
+    input of 4 channels, (4, N, N), carries the ego-motion channel built from ``inp.robot_cmd``)."""
     if kind == "ldm":
-        return ldm_observation(inp, shape[-1], p)
+        return ldm_observation(inp, shape[-1], p, ego=shape[0] == 4)
     if kind == "lm":
-        return lm_observation(inp, shape[-1], p)
+        return lm_observation(inp, shape[-1], p, ego=shape[0] == 4)
     if kind == "lid":
         n_beams = np.asarray(inp.ranges).shape[0]
         k, rem = divmod(shape[0] - n_beams - 4, 4)

@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -105,6 +105,7 @@ class PolicyRunner:
         self.obs_kind: str = meta["input"]["obs_kind"]
         self.action_scale = np.asarray(meta["action"]["action_scale"], np.float64)  # (2,) m/s, rad/s
         self.user_state: str | None = meta.get("user_state")
+        self.ego: dict[str, Any] | None = meta["input"].get("ego_motion")  # the 4th map channel's geometry
         self._ops = [self._compile(layer, arrays) for layer in meta["layers"]]
 
     @classmethod
@@ -406,8 +407,12 @@ class AttendantRuntime:
             ranges=r, hit_kind=hit_kind, hit_height=hit_height, hit_xy=hit_xy, hit_valid=hit_valid,
             target_pos=tracks.pos[ti].astype(F32), target_vel=tracks.vel[ti].astype(F32), target_valid=True,
             others_pos=o_pos.astype(F32), others_vel=o_vel.astype(F32), others_valid=np.ones(o_pos.shape[0], bool),
+            robot_cmd=np.asarray(self.safety.prev, F32),  # the command the robot is executing (ego motion)
         )
-        obs = build_observation(kind, inp, policy.input_shape, c.obs)
+        op = c.obs if policy.ego is None else replace(
+            c.obs, ego_front_m=float(policy.ego["front_m"]), ego_mark_m=float(policy.ego["mark_m"]),
+            ego_segments=int(policy.ego["segments"]))
+        obs = build_observation(kind, inp, policy.input_shape, op)
         req = policy.command(obs)
         info["requested"] = req
         info["action"] = req / policy.action_scale
