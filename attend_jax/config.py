@@ -69,6 +69,12 @@ class RobotConfig:
     radius: float = 0.30  # m, collision disc
     v_max: float = 1.2  # m/s, |v| limit; v = a0 * v_max
     w_max: float = 1.5707963267948966  # rad/s, |omega| limit (pi/2); omega = a1 * w_max
+    # m/s^2 and rad/s^2: the robot's velocity controller limits the change of the commanded (v, omega) per
+    # period to acc * dt, as the numpy runtime's safety layer does on the real robot.  0 = no limit (SPEC: the
+    # command is executed as given).  Limits let a policy output a goal velocity that the robot approaches,
+    # like the DWA teacher's candidates (1.5 m/s^2, 3 rad/s^2)
+    acc_v_max: float = 0.0
+    acc_w_max: float = 0.0
 
 
 @dataclass(frozen=True)

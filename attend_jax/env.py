@@ -51,7 +51,7 @@ from attend_jax import lidar, observations, rewards
 from attend_jax.config import Config, ConfigError
 from attend_jax.params import EnvStatic, SimParams, check_config
 from attend_jax.perception import PerceptionParams
-from attend_jax.robot import RobotParams, action_to_command, rotate_to_body, to_body_frame
+from attend_jax.robot import RobotParams, action_to_command, limit_acceleration, rotate_to_body, to_body_frame
 from attend_jax.sim import PhysicsParams, Sensing, physics_step, reset_physics
 from attend_jax.social_force import SocialForceParams
 from attend_jax.types import EnvState
@@ -167,7 +167,8 @@ class AttendEnv:
     def _step_core(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams) -> tuple:
         """One step without the reset: (obs, new state, reward, terminated, truncated, info, reset key)."""
         k_step, k_reset = jax.random.split(key)
-        cmd = action_to_command(action, params.physics.robot)
+        cmd = limit_acceleration(action_to_command(action, params.physics.robot), state.robot.cmd,
+                                 params.physics.robot, params.physics.sim.dt)
         new, sensing, ev = physics_step(k_step, state, cmd, params.physics, self.static, self.mjx_backend)
         obs = self.observe(new, sensing, params)
         terms = self.reward_terms(new, ev.collision, ev.lost, params)

@@ -69,6 +69,8 @@ CASE_LIST_FORMAT = "cases-v2"  # v2: the target takes the designated route
 REWARD_TERMS = ("relative_position", "trans_acc", "rot_acc", "heading", "episode_end")
 #: config sections whose fields shape an episode (hashed into the case-list version)
 EPISODE_SECTIONS = ("env", "robot", "lidar", "people", "scenario", "perception")
+#: (section, field) -> default of the episode fields added after cases-v2 (hashed only when not default)
+LATER_FIELDS = {("robot", "acc_v_max"): 0.0, ("robot", "acc_w_max"): 0.0}
 
 #: a batched policy: (observations (K, *obs_shape), states EnvState with leading K) -> actions (K, 2) in [-1, 1]
 BatchPolicy = Callable[[jax.Array, EnvState], jax.Array]
@@ -288,6 +290,11 @@ def case_list_version(cfg: Config, world_path: str | Path, trials: int) -> str:
     d = asdict(cfg)
     fields = {s: d[s] for s in EPISODE_SECTIONS}
     fields["env"] = {k: v for k, v in fields["env"].items() if k not in ("world", "test_world")}
+    # fields added after cases-v2 was published count only when set away from their defaults, so the
+    # existing case lists keep their names
+    for (sec, key), default in LATER_FIELDS.items():
+        if fields[sec].get(key) == default:
+            fields[sec].pop(key, None)
     h = hashlib.sha256()
     h.update(CASE_LIST_FORMAT.encode())
     h.update(resolve_path(str(world_path)).read_bytes())

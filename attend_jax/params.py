@@ -144,6 +144,9 @@ def check_config(cfg: Config) -> None:
         raise ConfigError(f"lidar.n_beams: must be >= 8, got {cfg.lidar.n_beams}")
     if not 0 < cfg.lidar.min_range < cfg.lidar.max_range:
         raise ConfigError("lidar.min_range/max_range: need 0 < min_range < max_range")
+    for key in ("acc_v_max", "acc_w_max"):
+        if getattr(cfg.robot, key) < 0.0:
+            raise ConfigError(f"robot.{key}: must be >= 0 (0 = no limit), got {getattr(cfg.robot, key)}")
     if cfg.obs.resolution < 4:
         raise ConfigError(f"obs.resolution: must be >= 4 cells, got {cfg.obs.resolution}")
     if cfg.people.frac_standing + cfg.people.frac_talking > 1.0:

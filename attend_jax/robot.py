@@ -22,11 +22,14 @@ class RobotParams:
     radius: jax.Array  # () m, collision disc
     v_max: jax.Array  # () m/s
     w_max: jax.Array  # () rad/s
+    acc_v_max: jax.Array = 0.0  # () m/s^2, 0 = no limit (RobotConfig)
+    acc_w_max: jax.Array = 0.0  # () rad/s^2, 0 = no limit
 
     @classmethod
     def from_config(cls, cfg: RobotConfig) -> RobotParams:
         f = jnp.float32
-        return cls(radius=f(cfg.radius), v_max=f(cfg.v_max), w_max=f(cfg.w_max))
+        return cls(radius=f(cfg.radius), v_max=f(cfg.v_max), w_max=f(cfg.w_max), acc_v_max=f(cfg.acc_v_max),
+                   acc_w_max=f(cfg.acc_w_max))
 
 
 def wrap_angle(a: jax.Array) -> jax.Array:
@@ -38,6 +41,15 @@ def action_to_command(action: jax.Array, params: RobotParams) -> jax.Array:
     """(2,) action in [-1, 1] -> (2,) command (v [m/s], omega [rad/s])."""
     a = jnp.clip(action, -1.0, 1.0)
     return jnp.stack([a[0] * params.v_max, a[1] * params.w_max])
+
+
+def limit_acceleration(cmd: jax.Array, prev: jax.Array, params: RobotParams, dt: jax.Array) -> jax.Array:
+    """(2,) command moved towards ``cmd`` from the executing ``prev`` by at most ``acc * dt`` per component
+    (``params.acc_v_max`` / ``acc_w_max``; a zero limit leaves that component exactly as commanded)."""
+    acc = jnp.stack([params.acc_v_max, params.acc_w_max])
+    step = acc * dt
+    limited = prev + jnp.clip(cmd - prev, -step, step)
+    return jnp.where(acc > 0.0, limited, cmd)
 
 
 def unicycle_step(pose: jax.Array, cmd: jax.Array, dt: jax.Array) -> jax.Array:

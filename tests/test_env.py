@@ -273,3 +273,30 @@ def test_step_batch_equals_vmapped_step() -> None:
             else:
                 assert np.array_equal(np.asarray(x), np.asarray(y))
     assert ended >= 5
+
+
+def test_acceleration_limit_of_the_robot_controller() -> None:
+    # robot.acc_v_max / acc_w_max: the executed command moves towards the action by at most acc * dt per
+    # step; the default 0 executes the action exactly (SPEC); a negative limit is a config error
+    from attend_jax.robot import RobotParams, limit_acceleration
+
+    rp = RobotParams(radius=0.3, v_max=1.2, w_max=1.5, acc_v_max=1.5, acc_w_max=3.0)
+    prev = jnp.array([0.2, -0.5])
+    np.testing.assert_allclose(limit_acceleration(jnp.array([1.2, 1.5]), prev, rp, 0.1), [0.35, -0.2], atol=1e-6)
+    np.testing.assert_allclose(limit_acceleration(jnp.array([0.25, -0.6]), prev, rp, 0.1), [0.25, -0.6], atol=1e-6)
+    free = rp.replace(acc_v_max=0.0, acc_w_max=0.0)
+    cmd = jnp.array([1.2, 1.5], jnp.float32)
+    np.testing.assert_array_equal(limit_acceleration(cmd, prev, free, 0.1), cmd)
+
+    env, params, _ = _env("walk", "lid", ("robot.acc_v_max=1.5", "robot.acc_w_max=3.0"))
+    _, st = jax.jit(env.reset)(jax.random.key(0), params)
+    step = jax.jit(env.step)
+    cmds = [np.asarray(st.robot.cmd)]
+    for k, a in enumerate([[1.0, 1.0], [1.0, 1.0], [-1.0, -1.0], [0.1, 0.0]]):
+        _, st, *_ = step(jax.random.key(k), st, jnp.asarray(a, jnp.float32), params)
+        cmds.append(np.asarray(st.robot.cmd))
+    d = np.abs(np.diff(np.stack(cmds), axis=0))
+    assert np.all(d[:, 0] <= 0.15 + 1e-6) and np.all(d[:, 1] <= 0.3 + 1e-6)
+    np.testing.assert_allclose(cmds[2], [0.3, 0.6], atol=1e-6)  # two periods from rest at the limits
+    with pytest.raises(ConfigError, match="robot.acc_v_max"):
+        make_env(load_config("configs/base.yaml", ["robot.acc_v_max=-1.0"]))
