@@ -147,6 +147,11 @@ def export_policy(
             "names": ["v", "omega"],
             "units": ["m/s", "rad/s"],
             "action_scale": [cfg.robot.v_max, cfg.robot.w_max],
+            # robot.acc_v_max / acc_w_max when set: the policy's output is a goal velocity that the robot's
+            # controller approaches at these limits [m/s^2, rad/s^2] (the runtime's safety layer applies them)
+            "acc_limits": ([cfg.robot.acc_v_max, cfg.robot.acc_w_max]
+                           if getattr(cfg.robot, "acc_v_max", 0.0) > 0.0 or getattr(cfg.robot, "acc_w_max", 0.0) > 0.0
+                           else None),
         },
         "user_state": cfg.env.user_state,
         "arrays": {k: list(v.shape) for k, v in arrays.items()},

@@ -292,3 +292,22 @@ def test_hostile_inputs_never_raise_and_respect_limits(policy_dir, seq):
         assert abs(cmd[1] - prev[1]) <= p.acc_w_max * p.dt + 1e-12
         assert info["reason"] is None or not info["reason"].startswith("internal_error"), info["reason"]
         prev = cmd
+
+
+def test_acc_limits_of_the_training_controller_reach_the_safety_layer(tmp_path):
+    # a policy exported with robot.acc_v_max / acc_w_max carries action.acc_limits; the runtime's safety layer
+    # then applies them (the tightest over the loaded policies), and without them keeps its defaults
+    import json
+
+    from attend_jax.runtime.safety import SafetyParams
+
+    make_policy(tmp_path / "plain" / "walk", "walk")
+    assert AttendantRuntime.load(tmp_path / "plain").safety.params.acc_v_max == SafetyParams().acc_v_max
+    for state, acc in (("walk", [1.5, 3.0]), ("sit", [1.2, 0.0])):
+        make_policy(tmp_path / "lim" / state, state)
+        js = tmp_path / "lim" / state / "policy.json"
+        meta = json.loads(js.read_text())
+        meta["action"]["acc_limits"] = acc
+        js.write_text(json.dumps(meta))
+    p = AttendantRuntime.load(tmp_path / "lim").safety.params
+    assert (p.acc_v_max, p.acc_w_max) == (1.2, 3.0)  # min of the set components; 0 = not limited

@@ -106,6 +106,8 @@ class PolicyRunner:
         self.action_scale = np.asarray(meta["action"]["action_scale"], np.float64)  # (2,) m/s, rad/s
         self.user_state: str | None = meta.get("user_state")
         self.ego: dict[str, Any] | None = meta["input"].get("ego_motion")  # the 4th map channel's geometry
+        acc = meta["action"].get("acc_limits")  # (m/s^2, rad/s^2) of the controller it was trained behind
+        self.acc_limits: tuple[float, float] | None = None if acc is None else (float(acc[0]), float(acc[1]))
         self._ops = [self._compile(layer, arrays) for layer in meta["layers"]]
 
     @classmethod
@@ -220,7 +222,9 @@ class RuntimeConfig:
     min_range: float = 0.05  # m, ranges are clipped up to this
     max_range: float = 20.0  # m, a range at or above this is "no return"
     obs: ObsParams = field(default_factory=ObsParams)  # observation parameters policy.json does not carry
-    safety: SafetyParams | None = None  # None = SafetyParams() with v_max, w_max from policy.json's action_scale
+    # None = SafetyParams() with v_max, w_max from policy.json's action_scale and, where a policy.json has
+    # action.acc_limits (trained behind robot.acc_v_max / acc_w_max), the tightest of those as acceleration limits
+    safety: SafetyParams | None = None
     temporal: bool = True  # smooth the cascade with the HMM forward filter
     hmm: temporal_np.HmmTables = field(default_factory=temporal_np.HmmTables)
     cascade: classify_np.CascadeParams = field(default_factory=classify_np.CascadeParams)
@@ -260,8 +264,16 @@ class AttendantRuntime:
                     self.state_policy_name[st] = cand
                     break
         scale = next(iter(policies.values())).action_scale
+        # a policy trained behind an acceleration-limited controller (robot.acc_v_max / acc_w_max) outputs
+        # goal velocities for it: the safety layer then applies the tightest of those limits
+        limits = [p.acc_limits for p in policies.values() if p.acc_limits is not None]
+        acc = {}
+        for i, key in enumerate(("acc_v_max", "acc_w_max")):
+            vals = [a[i] for a in limits if a[i] > 0.0]  # 0 = that component was not limited
+            if vals:
+                acc[key] = min(vals)
         safety = config.safety or SafetyParams(v_max=float(scale[0]), w_max=float(scale[1]),
-                                               min_range=config.min_range, max_range=config.max_range)
+                                               min_range=config.min_range, max_range=config.max_range, **acc)
         self.safety = SafetyLayer(safety)
         self._dirs = beam_dirs(config.n_beams)
         self._log_a = temporal_np.transition_log(config.hmm.switch_prob, safety.dt)  # (4, 4)
