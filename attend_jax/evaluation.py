@@ -379,7 +379,8 @@ def protocol_config(policy: str, config: str | None = None, scenario: str | None
                     overrides: tuple[str, ...] = ()) -> Config:
     """The config of a protocol run.  Config file: ``config``, else ``configs/<policy.json user_state>.yaml``
     for an exported policy, else ``configs/walk.yaml``; ``scenario`` overrides ``env.user_state``.  An
-    exported policy sets ``obs.kind`` / ``obs.resolution`` / ``obs.window_m`` from its policy.json; the
+    exported policy sets ``obs.kind`` / ``obs.resolution`` / ``obs.window_m`` / ``obs.ego_motion`` and the
+    controller's ``robot.acc_v_max`` / ``acc_w_max`` (``action.acc_limits``) from its policy.json; the
     geometric attendant, which ignores the observation, gets ``obs.kind=lid`` (the cheapest; observations
     do not change the episodes)."""
     # SPEC "Evaluation protocol": the target walks the world's designated route
@@ -398,6 +399,13 @@ def protocol_config(policy: str, config: str | None = None, scenario: str | None
             sets.append(f"obs.resolution={inp['resolution']}")
         if inp.get("window_m"):
             sets.append(f"obs.window_m={float(inp['window_m'])}")
+        ego = inp.get("ego_motion")
+        if ego:
+            sets += ["obs.ego_motion=true", f"obs.ego_mark_m={float(ego['mark_m'])}",
+                     f"obs.ego_segments={int(ego['segments'])}"]
+        acc = meta.get("action", {}).get("acc_limits")
+        if acc:  # the controller the policy was trained behind (it outputs goal velocities for it)
+            sets += [f"robot.acc_v_max={float(acc[0])}", f"robot.acc_w_max={float(acc[1])}"]
         default = f"configs/{meta.get('user_state', 'walk')}.yaml"
     cfg_path = resolve_path(config or default)
     if scenario:

@@ -148,6 +148,14 @@ def test_protocol_config_from_policy_json(tmp_path):
     assert protocol_config("geometric").env.user_state == "walk"
     with pytest.raises(FileNotFoundError):
         protocol_config(str(tmp_path / "nowhere"))
+    # an ego-motion policy trained behind an acceleration-limited controller is run the same way
+    (tmp_path / "policy.json").write_text(json.dumps(
+        {"input": {"obs_kind": "ldm", "shape": [4, 50, 50], "resolution": 50, "window_m": 2.5,
+                   "ego_motion": {"front_m": 0.3, "mark_m": 0.08, "segments": 4, "t_pred_s": 1.0}},
+         "action": {"acc_limits": [1.5, 3.0]}, "user_state": "walk"}))
+    cfg = protocol_config(str(tmp_path))
+    assert (cfg.obs.ego_motion, cfg.obs.ego_mark_m, cfg.obs.ego_segments) == (True, 0.08, 4)
+    assert (cfg.robot.acc_v_max, cfg.robot.acc_w_max) == (1.5, 3.0)
 
 
 # -- short protocol runs ---------------------------------------------------------------------------------------
