@@ -6,7 +6,8 @@
 
 Uses the config's train.n_envs, train.batch_size, train.network, train.seed, train.expert (default dwa
 here) and eval.train_trials.  Writes DIR (default runs/<config>_dagger): log.jsonl (one line per
-iteration), config.yaml, policy.npz + policy.json (last student) and best/ (the best evaluated student).
+iteration), config.yaml (the whole run config), dagger.json (the DAgger knobs), policy.npz + policy.json (last
+student) and best/ (the best evaluated student).
 Algorithm and knobs: attend_jax/agents/dagger.py.  Bad input prints one line and exits with status 2.
 """
 

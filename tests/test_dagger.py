@@ -49,3 +49,6 @@ def test_tiny_run_fits_labels_and_exports(tmp_path: Path) -> None:
     a = run_policy(meta, arrays, obs)
     assert a.shape == (5, 2) and np.all(np.abs(a) <= 1.0)
     assert (tmp_path / "best" / "policy.json").is_file()
+    # the saved config is the whole run config, loadable as such
+    assert load_config(tmp_path / "config.yaml") == cfg
+    assert json.loads((tmp_path / "dagger.json").read_text())["iterations"] == 3

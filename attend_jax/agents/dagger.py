@@ -38,6 +38,7 @@ from attend_jax.agents.ddpg import evaluate as ev
 from attend_jax.agents.ddpg import replay
 from attend_jax.agents.ddpg.networks import Actor, get_spec
 from attend_jax.agents.ddpg.train import TrainError, check_expert, env_keys
+from attend_jax.config import save_config
 from attend_jax.export import export_policy
 
 
@@ -154,8 +155,9 @@ def train_dagger(cfg: Any, out_dir: str | Path, settings: DaggerSettings = Dagge
                                                  ev.episode_step_limit(eval_env, cfg)))
 
     log = (out / "log.jsonl").open("w")
-    (out / "config.yaml").write_text(json.dumps({"dagger": settings.__dict__, "train": tc.__dict__}, indent=1,
-                                                default=str))
+    # the whole run config (loadable with load_config: obs, robot, ... as trained) and the DAgger knobs
+    save_config(cfg, out / "config.yaml")
+    (out / "dagger.json").write_text(json.dumps(settings.__dict__, indent=1, default=str))
     obs, st = obs0, st0
     ptr, count = 0, 0
     best, best_p = -1.0, actor_p
