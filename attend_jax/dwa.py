@@ -5,10 +5,18 @@ that the learner imitates (``train.expert = dwa``).
 Every control period it scores ``n_v`` x ``n_w`` candidate *goal velocities* spanning the whole velocity
 space (``v_min`` .. ``v_max``, ``-w_max`` .. ``w_max``).  Each candidate is approached from the current
 command at the acceleration limits ``acc_v`` / ``acc_w`` and then held, over ``horizon_steps`` periods,
-against constant-velocity predictions of the people; the first command of every candidate therefore lies in
-the *dynamic window* around the current command.  It returns the cheapest candidate's first command (or,
-with ``goal_velocity``, its goal velocity).  Cost of one candidate (all terms summed over the horizon steps
-k = 1..H, time-weighted towards the end):
+against predictions of the people; the first command of every candidate therefore lies in the *dynamic
+window* around the current command.  It returns the cheapest candidate's first command (or, with
+``goal_velocity``, its goal velocity).
+
+People prediction (``DWAParams``): by default (``model_predict``) the people are predicted by rolling the
+simulator's own crowd model forward (:func:`predict_people`: the social force and the target's scenario
+machine, :func:`attend_jax.sim.people_step`, with the robot driving on at its current command), so a walker's
+push on the target is seen coming; with ``plan_aware`` only, the target walks its plan and the others keep
+their velocity; with neither, everybody keeps their velocity (the session-2 teacher).  Where the chosen side
+spot is blocked by a wall or a static disc, the other side is taken, else the spot straight behind the target
+(``fall_behind``).  Cost of one candidate (all terms summed over the horizon steps k = 1..H, time-weighted
+towards the end):
 
 - **position**: squared distance of the predicted robot to the predicted preferred spot of the user state
   (walking / standing: beside the target, (-0.2, +-0.85) m in its frame of motion, on the side the robot
@@ -23,8 +31,8 @@ k = 1..H, time-weighted towards the end):
   rule);
 - **acceleration**: the reward's own terms (1)-(2) for the step from the current command.
 
-Inputs are privileged: the true positions and velocities of the people (from the env state) and the
-world's walls and discs (a map).  That is deliberate for a teacher ("learning by cheating", Chen et al.
+Inputs are privileged: the true positions and velocities of the people (from the env state), the target's
+plan, the crowd model itself and the world's walls and discs (a map).  That is deliberate for a teacher ("learning by cheating", Chen et al.
 2019); the student sees only its observation.  The geometric attendant uses the detector's tracks.
 """
 
