@@ -32,8 +32,8 @@ towards the end):
 - **acceleration**: the reward's own terms (1)-(2) for the step from the current command.
 
 Inputs are privileged: the true positions and velocities of the people (from the env state), the target's
-plan, the crowd model itself and the world's walls and discs (a map).  That is deliberate for a teacher ("learning by cheating", Chen et al.
-2019); the student sees only its observation.  The geometric attendant uses the detector's tracks.
+plan, the crowd model itself and the world's walls and discs (a map).  That is deliberate for a teacher
+("learning by cheating", Chen et al. 2019); the student sees only its observation.  The geometric attendant uses the detector's tracks.
 """
 
 from __future__ import annotations
