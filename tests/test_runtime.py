@@ -127,10 +127,27 @@ def test_state_selects_policy(policy_dir, kw, other, state):
     assert np.all(np.isfinite(cmd)) and abs(cmd[0]) <= 0.1 + 1e-12  # from rest: one period of acceleration
 
 
+def _jax_inputs(scan: np.ndarray, tr: dict[str, np.ndarray], **extra):
+    """The JAX observation inputs of a scan and tracks (track 0 the target), as the simulator builds them."""
+    import jax.numpy as jnp
+
+    from attend_jax import observations as obs_jax
+
+    c, sn = beam_dirs(N_BEAMS)
+    r = np.clip(scan, 0.05, 20.0).astype(np.float32)
+    n_others = tr["pos"].shape[0] - 1
+    return obs_jax.ObsInputs(
+        ranges=jnp.asarray(r), hit_kind=jnp.zeros(N_BEAMS, jnp.int32), hit_height=jnp.zeros(N_BEAMS),
+        hit_xy=jnp.asarray(np.stack([r * c, r * sn], -1)), hit_valid=jnp.asarray(r < 20.0),
+        target_pos=jnp.asarray(tr["pos"][0], jnp.float32), target_vel=jnp.asarray(tr["vel"][0], jnp.float32),
+        target_valid=jnp.asarray(True), others_pos=jnp.asarray(tr["pos"][1:], jnp.float32).reshape(n_others, 2),
+        others_vel=jnp.asarray(tr["vel"][1:], jnp.float32).reshape(n_others, 2),
+        others_valid=jnp.ones(n_others, bool), **extra)
+
+
 def test_decision_matches_jax_observation_and_actor(policy_dir):
     """End to end: command == safety(numpy actor(JAX LDM of the same scan and tracks))."""
     import jax
-    import jax.numpy as jnp
 
     from attend_jax import observations as obs_jax
     from attend_jax.runtime.safety import SafetyLayer
@@ -140,14 +157,7 @@ def test_decision_matches_jax_observation_and_actor(policy_dir):
     tr = tracks(target_vel=(0.6, -0.2), other=([0.3, -0.9], 1.0))
     cmd, s, info = rt.step(scan, tr, 7, 0.0)
     assert s == UserState.WALKING and info["policy"] == "walk"
-    c, sn = beam_dirs(N_BEAMS)
-    r = np.clip(scan, 0.05, 20.0).astype(np.float32)
-    inp = obs_jax.ObsInputs(
-        ranges=jnp.asarray(r), hit_kind=jnp.zeros(N_BEAMS, jnp.int32), hit_height=jnp.zeros(N_BEAMS),
-        hit_xy=jnp.asarray(np.stack([r * c, r * sn], -1)), hit_valid=jnp.asarray(r < 20.0),
-        target_pos=jnp.asarray(tr["pos"][0], jnp.float32), target_vel=jnp.asarray(tr["vel"][0], jnp.float32),
-        target_valid=jnp.asarray(True), others_pos=jnp.asarray(tr["pos"][1:], jnp.float32),
-        others_vel=jnp.asarray(tr["vel"][1:], jnp.float32), others_valid=jnp.ones(1, bool))
+    inp = _jax_inputs(scan, tr)
     obs = np.asarray(jax.jit(lambda x: obs_jax.build_observation("ldm", x, resolution=50))(inp))
     assert obs[0].min() == 0.0 and obs[1].min() == 0.0 and obs[2].min() == 0.0  # all three channels occupied
     req = PolicyRunner.load(policy_dir / "walk").command(obs)
@@ -174,14 +184,7 @@ def test_ego_policy_sees_the_command_it_is_executing(tmp_path):
         cmd, s, info = rt.step(scan, tr, 7, 0.1 * k)
         assert info["reason"] is None and info["policy"] == "walk"
         cmds.append(cmd)
-    c, sn = beam_dirs(N_BEAMS)
-    r = np.clip(scan, 0.05, 20.0).astype(np.float32)
-    inp = obs_jax.ObsInputs(
-        ranges=jnp.asarray(r), hit_kind=jnp.zeros(N_BEAMS, jnp.int32), hit_height=jnp.zeros(N_BEAMS),
-        hit_xy=jnp.asarray(np.stack([r * c, r * sn], -1)), hit_valid=jnp.asarray(r < 20.0),
-        target_pos=jnp.asarray(tr["pos"][0], jnp.float32), target_vel=jnp.asarray(tr["vel"][0], jnp.float32),
-        target_valid=jnp.asarray(True), others_pos=jnp.zeros((0, 2)), others_vel=jnp.zeros((0, 2)),
-        others_valid=jnp.zeros(0, bool), robot_cmd=jnp.asarray(cmds[1], jnp.float32))
+    inp = _jax_inputs(scan, tr, robot_cmd=jnp.asarray(cmds[1], jnp.float32))
     obs = np.asarray(jax.jit(lambda x: obs_jax.build_observation("ldm", x, resolution=50, ego=(0.3, 0.1, 5)))(inp))
     assert obs.shape == (4, 50, 50) and abs(cmds[1][0]) > 1e-3
     req = PolicyRunner.load(tmp_path / "walk").command(obs)
