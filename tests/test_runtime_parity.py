@@ -230,7 +230,7 @@ def test_ego_observation_numpy_equals_jax():
     sc["robot_cmd"] = np.random.default_rng(12).uniform([-0.3, -1.6], [1.2, 1.6], (60, 2)).astype(np.float32)
     ego = (0.3, 0.1, 5)
     for kind in ("ldm", "lm"):
-        want = np.asarray(jax.jit(jax.vmap(lambda x: obs_jax.build_observation(kind, x, resolution=50, ego=ego)))(
+        want = np.asarray(jax.jit(jax.vmap(lambda x, k=kind: obs_jax.build_observation(k, x, resolution=50, ego=ego)))(
             jax_inputs(sc)))
         assert want.shape == (60, 4, 50, 50) == (60,) + obs_jax.observation_shape(kind, 50, N_BEAMS, 5, 32, 360, True)
         got = np.stack([obs_np.build_observation(kind, np_inputs(sc, i), (4, 50, 50)) for i in range(60)])
@@ -239,6 +239,6 @@ def test_ego_observation_numpy_equals_jax():
         # cell edge the other way than numpy (test_local_maps_and_ldm_match_jax checks them cell for cell)
         assert np.count_nonzero(got[:, :3] != want[:, :3]) <= 1e-4 * got[:, :3].size
         # the first three channels are the plain maps
-        plain = np.asarray(jax.jit(jax.vmap(lambda x: obs_jax.build_observation(kind, x, resolution=50)))(
+        plain = np.asarray(jax.jit(jax.vmap(lambda x, k=kind: obs_jax.build_observation(k, x, resolution=50)))(
             jax_inputs(sc)))
         np.testing.assert_array_equal(want[:, :3], plain)

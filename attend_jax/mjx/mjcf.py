@@ -168,11 +168,11 @@ def world_to_mjcf(world: World, robot_cfg: RobotConfig, max_people: int,
     kv = s.servo_kv()
     out: list[str] = []
     a = out.append
-    a('<mujoco model="attend_%s">' % world.name)
+    a(f'<mujoco model="attend_{world.name}">')
     a('  <compiler angle="radian"/>')  # every euler below is in radians (MJCF's default is degrees)
     # implicitfast: the velocity servo's damping (kv) is integrated implicitly, stable at 10 ms steps
     a(f'  <option timestep="{s.timestep:.9g}" integrator="implicitfast" cone="pyramidal" gravity="0 0 {-GRAVITY}"/>')
-    a('  <custom><numeric name="max_geom_pairs" data="%d"/></custom>' % s.max_geom_pairs)
+    a(f'  <custom><numeric name="max_geom_pairs" data="{int(s.max_geom_pairs)}"/></custom>')
     a('  <asset><material name="grey" rgba="0.6 0.6 0.6 1"/><material name="robot" rgba="0.2 0.4 0.8 1"/>'
       '<material name="person" rgba="0.9 0.5 0.2 1"/></asset>')
     a('  <worldbody>')
