@@ -42,8 +42,9 @@ def _in_zone(state_id: int, xy: np.ndarray) -> bool:
 
 
 def run_attend(cfg: Config, policies: str, world: str | None = None, seeds: int = 1, gif: str | None = None,
-               max_steps: int | None = None) -> dict[str, Any]:
-    """Run the combined scenario for ``seeds`` seeds; returns the summary (and writes the GIF of seed 0)."""
+               max_steps: int | None = None, gif_seed: int = 0) -> dict[str, Any]:
+    """Run the combined scenario for ``seeds`` seeds; returns the summary (and writes the GIF of seed
+    ``gif_seed``)."""
     from attend_jax.runtime import AttendantRuntime
 
     env, params = make_env(cfg, world=world)
@@ -93,7 +94,7 @@ def run_attend(cfg: Config, policies: str, world: str | None = None, seeds: int 
             rel = np.asarray(to_body_frame(jnp.asarray(pose[:2]), jnp.concatenate(
                 [state.people.pos[0], state.people.yaw[0][None]])))
             zone_time[name] += dt * _in_zone(true_state, rel)
-            if seed == 0 and gif:
+            if seed == gif_seed and gif:
                 frames.append(jax.device_get(state))
                 cl = "-" if classified is None else UserState(int(classified)).name.lower()
                 titles.append(f"t={t:5.1f}s true: {name}  classified: {cl}  policy: {info.get('policy', '-')}")
@@ -119,5 +120,5 @@ def run_attend(cfg: Config, policies: str, world: str | None = None, seeds: int 
         "scenario": static.scenario, "world": env.world.name, "policies": policies, "seeds": seeds,
         "success": sum(r["end"] == "goal" for r in runs), "ends": [r["end"] for r in runs],
         "mean_switch_delay_s": round(float(np.mean(delays)), 3) if delays else None,
-        "runs": runs, "gif": gif,
+        "runs": runs, "gif": gif, "gif_seed": gif_seed if gif else None,
     }
