@@ -192,13 +192,19 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
     ab = b - a
     discs = state.discs
 
-    def static_clearance(q: jax.Array) -> jax.Array:
-        """(..., 2) points -> (...) clearance [m] of a robot disc there to the walls and static discs."""
+    def obstacle_clearances(q: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """(..., 2) points -> the clearance [m] of a robot disc there to each wall (..., S) and each static
+        disc (..., C); 1e3 for masked-out slots."""
         rel = q[..., None, :] - a
         u = jnp.clip(jnp.sum(rel * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-9), 0.0, 1.0)
-        dw = jnp.where(wall_mask, jnp.linalg.norm(rel - u[..., None] * ab, axis=-1), 1e3)
-        dd = jnp.where(disc_mask, jnp.linalg.norm(q[..., None, :] - discs[:, :2], axis=-1) - discs[:, 2], 1e3)
-        return jnp.minimum(dw.min(-1), dd.min(-1)) - robot_radius
+        dw = jnp.linalg.norm(rel - u[..., None] * ab, axis=-1) - robot_radius
+        dd = jnp.linalg.norm(q[..., None, :] - discs[:, :2], axis=-1) - robot_radius - discs[:, 2]
+        return jnp.where(wall_mask, dw, 1e3), jnp.where(disc_mask, dd, 1e3)
+
+    def static_clearance(q: jax.Array) -> jax.Array:
+        """(..., 2) points -> (...) clearance [m] of a robot disc there to the nearest wall or static disc."""
+        dw, dd = obstacle_clearances(q)
+        return jnp.minimum(dw.min(-1), dd.min(-1))
 
     use_model = p.model_predict and pred is not None
     if use_model:
@@ -247,12 +253,7 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
     marg = jnp.where(is_t, p.target_margin_m, p.margin_m)
     dp = jnp.where(ppl.active, dp, 1e3)
     # walls and static discs
-    rel = xy[:, :, None, :] - a  # (K, H, S, 2)
-    u = jnp.clip(jnp.sum(rel * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-9), 0.0, 1.0)
-    dwall = jnp.linalg.norm(rel - u[..., None] * ab, axis=-1) - robot_radius
-    dwall = jnp.where(wall_mask, dwall, 1e3)
-    ddisc = jnp.linalg.norm(xy[:, :, None, :] - discs[:, :2], axis=-1) - robot_radius - discs[:, 2]
-    ddisc = jnp.where(disc_mask, ddisc, 1e3)
+    dwall, ddisc = obstacle_clearances(xy)  # (K, H, S), (K, H, C)
     clear = jnp.concatenate([dp, dwall, ddisc], axis=-1)  # (K, H, N)
     margins = jnp.concatenate([marg, jnp.full(walls.shape[:1], p.margin_m), jnp.full(discs.shape[:1], p.margin_m)])
     barrier = jnp.sum(jnp.maximum(margins - clear, 0.0) ** 2, axis=-1)  # (K, H)
