@@ -443,7 +443,8 @@ class Protocol:
         self.world_path = str(world or cfg.env.test_world)
         self.env, self.params = make_env(cfg, world=self.world_path)
         self.max_steps = episode_step_limit(self.env, cfg) if max_steps is None else int(max_steps)
-        batch_policy = batch_policy_for(policy, self.env, self.params)
+        #: the batched policy the protocol runs (attend_jax.trajectories replays cases with it)
+        self.batch_policy = batch_policy = batch_policy_for(policy, self.env, self.params)
         env, limit = self.env, self.max_steps
 
         def reset(case_ids: jax.Array, ep: EnvParams) -> tuple[jax.Array, jax.Array, EnvState]:

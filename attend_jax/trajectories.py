@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from attend_jax.config import Config
-from attend_jax.evaluation import batch_policy_for, get_protocol
+from attend_jax.evaluation import get_protocol
 
 #: how an episode ended, in the order :func:`protocol_trajectories` checks the flags
 ENDS = ("goal", "collision", "lost", "time_limit")
@@ -29,8 +29,7 @@ def protocol_trajectories(policy: str, cfg: Config, cases: Sequence[int], world:
     ``target`` (T, 2) positions [m], ``others`` (T, P-1, 2) with NaN for inactive slots, ``user_state`` (T,)
     int, ``end`` (one of :data:`ENDS`, or ``unfinished``), ``steps`` and ``dt`` [s].  Row 0 is the reset state."""
     proto = get_protocol(policy, cfg, world, max_steps)
-    env, params = proto.env, proto.params
-    act = batch_policy_for(policy, env, params)
+    env, params, act = proto.env, proto.params, proto.batch_policy
     ids = jnp.asarray(list(cases), jnp.int32)
     keys, obs, states = proto.reset(ids)
     core = jax.vmap(env._step_core, in_axes=(0, 0, 0, None))
