@@ -61,6 +61,7 @@ from attend_jax.config import Config, ConfigError, load_config
 from attend_jax.env import AttendEnv, EnvParams, make_env, resolve_path
 from attend_jax.rewards import body_frame_position
 from attend_jax.robot import wrap_angle
+from attend_jax.scenarios import PH_WALK
 from attend_jax.sim import collision_kind
 from attend_jax.types import EnvState
 from attend_jax.user_state import UserState
@@ -213,7 +214,8 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
             "lost_outrun": acc["lost_outrun"] | (live & info["lost"] & outrun),
             # the target's scenario phase on the step that ended the episode (where a failure happened)
             "end_phase": jnp.where(live & (term | trunc), jnp.where(
-                (new.target.phase == 0) & (new.target.dwell_kind > 0), len(PHASES) - 1, new.target.phase),
+                (new.target.phase == PH_WALK) & (new.target.dwell_kind > 0), PHASES.index("walk_on"),
+                new.target.phase),
                 acc["end_phase"]),
         }
         return {"obs": obs, "state": new, "acc": out, "inside": inside, "prev_a": a}, None
