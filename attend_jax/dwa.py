@@ -9,7 +9,7 @@ against predictions of the people; the first command of every candidate therefor
 window* around the current command.  It returns the cheapest candidate's first command (or, with
 ``goal_velocity``, its goal velocity).
 
-People prediction (``DWAParams``): by default (``model_predict``) the people are predicted by rolling the
+People prediction (the ``dwa`` config section, :class:`attend_jax.config.DWAConfig`): by default (``model_predict``) the people are predicted by rolling the
 simulator's own crowd model forward (:func:`predict_people`: the social force and the target's scenario
 machine, :func:`attend_jax.sim.people_step`, with the robot driving on at its current command), so a walker's
 push on the target is seen coming; with ``plan_aware`` only, the target walks its plan and the others keep
@@ -42,9 +42,9 @@ from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
-from flax import struct
 
 from attend_jax.baselines import preferred_offsets
+from attend_jax.config import DWAConfig
 from attend_jax.params import EnvStatic
 from attend_jax.robot import unicycle_step, wrap_angle
 from attend_jax.scenarios import PH_WALK
@@ -54,50 +54,9 @@ if TYPE_CHECKING:
     from attend_jax.sim import PhysicsParams
 
 
-@struct.dataclass
-class DWAParams:
-    """Knobs of the DWA attendant.  They are code defaults, not YAML config values: a baseline's controller,
-    not part of the env.  The defaults were chosen from a handful of variants on 200 env2 cases (random
-    routes; acc_w 1.5, horizon 20, w_pos 3, a 0.8 m side offset and a 0.6 s lead were each no better)."""
-
-    n_v: int = struct.field(pytree_node=False, default=7)  # goal forward speeds, v_min .. v_max
-    n_w: int = struct.field(pytree_node=False, default=9)  # goal turn rates, -w_max .. w_max
-    horizon_steps: int = struct.field(pytree_node=False, default=12)  # periods a candidate is held (x dt)
-    acc_v: float = 1.5  # m/s^2, acceleration with which a candidate approaches its goal speed
-    acc_w: float = 3.0  # rad/s^2, the same for the turn rate
-    v_min: float = -0.3  # m/s, slowest (backwards) command allowed
-    w_pos: float = 1.0  # 1/m^2, position cost weight
-    w_heading: float = 0.3  # 1/rad, heading cost weight
-    w_clear: float = 40.0  # 1/m^2, clearance barrier weight
-    margin_m: float = 0.25  # m, disc clearance below which the barrier acts (others, walls, discs)
-    target_margin_m: float = 0.25  # m, the same for the target
-    w_collide: float = 1000.0  # cost of a predicted overlap (per step, time-discounted)
-    w_visible: float = 20.0  # cost per step of the target outside the window
-    w_acc: float = 0.3  # weight of the reward's acceleration terms (1)-(2)
-    walk_behind_m: float = 0.2  # m, the walking spot lies this far behind the target (prior lobe: 0.2)
-    # m, and this far to its side.  The prior's lobe is at 0.7 m, a disc clearance of only 0.15 m; the
-    # social force can shove the target that far sideways within one period, so the teacher keeps 0.30 m
-    walk_side_m: float = 0.85
-    lead_s: float = 0.3  # s, the walking spot leads the target by this much of its velocity
-    moving_mps: float = 0.3  # m/s, above this target speed its frame follows its velocity, else its body yaw
-    # static: predict the target along its plan (the next waypoints, up to its next dwell, at
-    # max(speed, desired speed)) instead of at constant velocity.  Privileged like the rest: the plan is the
-    # scenario's.  Constant velocity misses every turn at a waypoint, and a turn towards the robot's side
-    # walks the target into the robot (most of the teacher's target collisions)
-    plan_aware: bool = struct.field(pytree_node=False, default=True)
-    # static: predict the people by rolling the simulator's own crowd model forward (the social force and
-    # the target's scenario machine, :func:`attend_jax.sim.people_step`, with the robot driving on at its
-    # current command) instead of the plan / constant-velocity guesses above.  The most privileged teacher:
-    # it sees a walker's push on the target coming.  Needs ``pred`` in :func:`dwa_action`
-    model_predict: bool = struct.field(pytree_node=False, default=True)
-    lead_steps: int = struct.field(pytree_node=False, default=3)  # periods, lead_s for model_predict
-    # static (with plan_aware): where the side spot is blocked by a wall or a static disc (a robot disc
-    # there would keep less than spot_clear_m), take the other side, else fall in behind_m behind the target
-    # (walking / standing), as an attendant does in a narrow passage
-    fall_behind: bool = struct.field(pytree_node=False, default=True)
-    spot_clear_m: float = 0.1  # m
-    behind_m: float = 0.9  # m, the spot behind the target in a narrow passage
-
+#: the DWA's knobs are the ``dwa`` config section (units and meanings there); one instance is closed over by the
+#: jitted functions, so its fields are Python constants (a different value retraces)
+DWAParams = DWAConfig
 
 DEFAULT_DWA = DWAParams()
 

@@ -48,7 +48,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from attend_jax import lidar, observations, rewards
-from attend_jax.config import Config, ConfigError
+from attend_jax.config import Config, ConfigError, DWAConfig
 from attend_jax.params import EnvStatic, SimParams, check_config
 from attend_jax.perception import PerceptionParams
 from attend_jax.robot import RobotParams, action_to_command, limit_acceleration, rotate_to_body, to_body_frame
@@ -89,12 +89,14 @@ class AttendEnv:
     with it must hold this same world (its walls are baked into the model).
     """
 
-    def __init__(self, static: EnvStatic, world: World, mjx_backend: Any = None) -> None:
+    def __init__(self, static: EnvStatic, world: World, mjx_backend: Any = None, dwa: DWAConfig | None = None) -> None:
         if static.backend == "mjx" and mjx_backend is None:
             raise ValueError("AttendEnv: sim.backend 'mjx' needs mjx_backend (an attend_jax.mjx.MJXBackend of world)")
         self.static = static
         self.world = world
         self.mjx_backend = mjx_backend if static.backend == "mjx" else None
+        # the DWA expert's knobs (the ``dwa`` config section; None = its defaults), closed over like static
+        self.dwa = dwa if dwa is not None else DWAConfig()
         self.obs_kind = static.obs_kind
         self.action_size = 2
         self.observation_shape = observations.observation_shape(
@@ -146,15 +148,14 @@ class AttendEnv:
 
             return geometric_action(state, us, rp.v_max, rp.w_max, self.static.n_beams)
         if kind in ("dwa", "dwa_goal"):
-            from attend_jax.dwa import DEFAULT_DWA, dwa_action, predict_people
+            from attend_jax.dwa import dwa_action, predict_people
 
-            ph, rw = params.physics, params.reward
+            ph, rw, d = params.physics, params.reward, self.dwa
             w = ph.world
-            pred = (predict_people(state, ph, self.static, DEFAULT_DWA.horizon_steps + DEFAULT_DWA.lead_steps)
-                    if DEFAULT_DWA.model_predict else None)
+            pred = predict_people(state, ph, self.static, d.horizon_steps + d.lead_steps) if d.model_predict else None
             return dwa_action(state, us, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
                               w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.window_m, rw.acc_t_thresh,
-                              rw.acc_r_thresh, goal_velocity=kind == "dwa_goal", pred=pred)
+                              rw.acc_r_thresh, p=d, goal_velocity=kind == "dwa_goal", pred=pred)
         from attend_jax.baselines import EXPERT_KINDS
 
         raise ValueError(f"expert kind: unknown {kind!r} ({' | '.join(EXPERT_KINDS)})")
@@ -258,4 +259,4 @@ def make_env(cfg: Config, world: str | None = None) -> tuple[AttendEnv, EnvParam
 
         mjx_backend = MJXBackend(w, MJXRobotSpec(person_radius=cfg.people.radius), robot_cfg=cfg.robot,
                                  max_people=cfg.env.max_people, sizes=world_sizes(cfg), dt=cfg.env.dt)
-    return AttendEnv(EnvStatic.from_config(cfg), w, mjx_backend), make_params(cfg, w)
+    return AttendEnv(EnvStatic.from_config(cfg), w, mjx_backend, dwa=cfg.dwa), make_params(cfg, w)

@@ -159,3 +159,22 @@ def check_config(cfg: Config) -> None:
         raise ConfigError("robot.v_max/w_max: must be > 0")
     if cfg.obs.window_m <= 0:
         raise ConfigError(f"obs.window_m: must be > 0 m, got {cfg.obs.window_m}")
+    d = cfg.dwa
+    for key in ("n_v", "n_w"):
+        if getattr(d, key) < 2:
+            raise ConfigError(f"dwa.{key}: needs at least 2 candidates (a grid from the lowest to the highest), "
+                              f"got {getattr(d, key)}")
+    for key in ("horizon_steps", "lead_steps"):
+        if getattr(d, key) < (1 if key == "horizon_steps" else 0):
+            raise ConfigError(f"dwa.{key}: must be >= {1 if key == 'horizon_steps' else 0} periods, "
+                              f"got {getattr(d, key)}")
+    for key in ("acc_v", "acc_w"):
+        if getattr(d, key) <= 0.0:
+            raise ConfigError(f"dwa.{key}: must be > 0, got {getattr(d, key)}")
+    if not -cfg.robot.v_max <= d.v_min < cfg.robot.v_max:
+        raise ConfigError(f"dwa.v_min: must lie in [-robot.v_max, robot.v_max) = [{-cfg.robot.v_max}, "
+                          f"{cfg.robot.v_max}) m/s, got {d.v_min}")
+    for key in ("w_pos", "w_heading", "w_clear", "w_collide", "w_visible", "w_acc", "margin_m", "target_margin_m",
+                "walk_side_m", "lead_s", "moving_mps", "spot_clear_m", "behind_m"):
+        if getattr(d, key) < 0.0:
+            raise ConfigError(f"dwa.{key}: must be >= 0, got {getattr(d, key)}")

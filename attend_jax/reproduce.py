@@ -211,7 +211,8 @@ def train_row(cfg: Config, run_dir: str | Path, progress: bool = True) -> dict[s
     if (run / "policy.json").is_file():
         saved_path = run / "config.yaml"
         if saved_path.is_file():
-            diff = _dict_diff(yaml.safe_load(saved_path.read_text()), _yaml_roundtrip(cfg))
+            # loaded as a config, so that sections and fields added since the run (at their defaults) match
+            diff = _dict_diff(_yaml_roundtrip(load_config(saved_path)), _yaml_roundtrip(cfg))
             if diff:
                 raise ConfigError(f"{run}: holds a finished run whose config differs in {', '.join(diff)} "
                                   f"(choose another --out or remove that directory)")

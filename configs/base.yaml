@@ -38,3 +38,6 @@ reward:
   w_heading: 1.0
   w_episode_end: 1.0
   end_penalty: -10.0
+dwa:                             # the DWA teacher (train.expert = dwa | dwa_goal, evaluate.py --policy dwa)
+  plan_aware: true               # predict the target along its plan (else constant velocity)
+  model_predict: true            # predict the people with the simulator's crowd model (the most privileged)

@@ -135,3 +135,20 @@ def test_every_prediction_mode_gives_a_valid_action(mode: str) -> None:
                    w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.window_m, rw.acc_t_thresh, rw.acc_r_thresh,
                    p=d, pred=pred)
     assert a.shape == (2,) and bool(jnp.all(jnp.isfinite(a))) and bool(jnp.all(jnp.abs(a) <= 1.0 + 1e-6))
+    # the same mode chosen in the config's dwa section reaches the env's expert
+    sets = ["obs.kind=lid", "env.crowd_min=4", "env.crowd_max=4", "lidar.noise=false", "perception.enabled=false",
+            f"dwa.plan_aware={str(mode != 'constant').lower()}", f"dwa.model_predict={str(mode == 'model').lower()}"]
+    env2, params2 = make_env(load_config("configs/walk.yaml", sets))
+    assert env2.dwa == d
+    np.testing.assert_allclose(np.asarray(jax.jit(lambda s: env2.expert_action(s, params2, "dwa"))(st)),
+                               np.asarray(a), atol=1e-6)
+
+
+def test_dwa_section_bad_values_name_the_key() -> None:
+    from attend_jax.config import ConfigError
+
+    for sets, key in ((["dwa.n_v=1"], "dwa.n_v"), (["dwa.acc_w=0.0"], "dwa.acc_w"),
+                      (["dwa.v_min=1.5"], "dwa.v_min"), (["dwa.w_collide=-1.0"], "dwa.w_collide"),
+                      (["dwa.horizon=3"], "dwa.horizon")):
+        with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+            make_env(load_config("configs/walk.yaml", sets))

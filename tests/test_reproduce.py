@@ -8,6 +8,7 @@ import re
 from pathlib import Path
 
 import pytest
+import yaml
 
 from attend_jax import reproduce as rp
 from attend_jax.config import ConfigError, load_config, save_config
@@ -148,6 +149,13 @@ def test_finished_run_is_reused_and_a_changed_config_is_refused(tmp_path, monkey
     assert rp.train_row(cfg, run) == {"status": "reused", "summary": {"env_steps": 400}}
     with pytest.raises(ConfigError, match=r"differs in train\.total_env_steps"):
         rp.train_row(load_config(WALK, ["train.total_env_steps=800"]), run)
+    # a run saved before a section existed (here: dwa) matches while that section is at its defaults
+    saved = yaml.safe_load((run / "config.yaml").read_text())
+    del saved["dwa"]
+    (run / "config.yaml").write_text(yaml.safe_dump(saved))
+    assert rp.train_row(cfg, run)["status"] == "reused"
+    with pytest.raises(ConfigError, match=r"differs in dwa\.model_predict"):
+        rp.train_row(load_config(WALK, ["train.total_env_steps=400", "dwa.model_predict=false"]), run)
 
 
 def test_read_curves_reconstructs_wall_time_and_drops_records_replaced_after_a_resume(tmp_path):
