@@ -24,7 +24,7 @@ N_BEAMS = 720
 
 
 def make_policy(out: Path, state: str, kind: str = "ldm", resolution: int = 50, seed: int = 0,
-                channels: int = 3) -> None:
+                channels: int = 3, window_m: float = 2.5, t_pred_s: float = 1.0) -> None:
     """A random pool + MLP policy written with the production exporter (numpy params, no JAX); ``channels``
     4 = a map input with the ego-motion channel (obs.ego_motion)."""
     shape = (channels, resolution, resolution) if kind != "lid" else (N_BEAMS + 4 + 20,)
@@ -41,8 +41,8 @@ def make_policy(out: Path, state: str, kind: str = "ldm", resolution: int = 50, 
         "out": {"kernel": rng.normal(0, 1.0, (8, 2)), "bias": np.zeros(2)},
     }}
     cfg = SimpleNamespace(train=SimpleNamespace(network="test"),
-                          obs=SimpleNamespace(resolution=resolution, window_m=2.5, ego_mark_m=0.1, ego_segments=5,
-                                              t_pred_s=1.0),
+                          obs=SimpleNamespace(resolution=resolution, window_m=window_m, ego_mark_m=0.1,
+                                              ego_segments=5, t_pred_s=t_pred_s),
                           robot=SimpleNamespace(v_max=1.2, w_max=math.pi / 2, radius=0.3),
                           env=SimpleNamespace(user_state=state))
     assert layer_table(spec, shape)[-1]["type"] == "dense"
@@ -189,6 +189,32 @@ def test_ego_policy_sees_the_command_it_is_executing(tmp_path):
     assert obs.shape == (4, 50, 50) and abs(cmds[1][0]) > 1e-3
     req = PolicyRunner.load(tmp_path / "walk").command(obs)
     np.testing.assert_allclose(info["requested"], req, atol=1e-5 * 1.6)
+
+
+def test_map_geometry_comes_from_the_policy_manifest(tmp_path):
+    """A policy trained with another window and capsule horizon (obs.window_m, obs.t_pred_s) is fed maps of
+    that geometry, whatever the runtime config's defaults; a manifest without the fields keeps the config's."""
+    import json
+
+    import jax
+
+    from attend_jax import observations as obs_jax
+
+    make_policy(tmp_path / "walk", "walk", window_m=3.0, t_pred_s=0.5)
+    rt = AttendantRuntime.load(tmp_path, RuntimeConfig(temporal=False))
+    op = rt.state_obs[UserState.WALKING]
+    assert (op.window_m, op.t_pred_s) == (3.0, 0.5) and (rt.config.obs.window_m, rt.config.obs.t_pred_s) == (2.5, 1.0)
+    scan, tr = wall_scan(1.4), tracks(target_vel=(0.9, -0.3))
+    cmd, s, info = rt.step(scan, tr, 7, 0.0)
+    obs = np.asarray(jax.jit(lambda x: obs_jax.build_observation("ldm", x, resolution=50, window_m=3.0,
+                                                                 t_pred_s=0.5))(_jax_inputs(scan, tr)))
+    default = np.asarray(jax.jit(lambda x: obs_jax.build_observation("ldm", x, resolution=50))(_jax_inputs(scan, tr)))
+    assert np.abs(obs - default).max() > 0.05  # the geometry matters for this scene
+    np.testing.assert_allclose(info["requested"], PolicyRunner.load(tmp_path / "walk").command(obs), atol=1e-5 * 1.6)
+    meta = json.loads((tmp_path / "walk" / "policy.json").read_text())
+    del meta["input"]["t_pred_s"]
+    (tmp_path / "walk" / "policy.json").write_text(json.dumps(meta))
+    assert AttendantRuntime.load(tmp_path).state_obs[UserState.WALKING].t_pred_s == 1.0
 
 
 def test_temporal_filter_matches_offline_sequence(policy_dir):

@@ -110,6 +110,22 @@ class PolicyRunner:
         self.acc_limits: tuple[float, float] | None = None if acc is None else (float(acc[0]), float(acc[1]))
         self._ops = [self._compile(layer, arrays) for layer in meta["layers"]]
 
+    def obs_params(self, base: ObsParams) -> ObsParams:
+        """``base`` (the runtime config's observation parameters) with the map geometry this policy was trained
+        on, where its ``policy.json`` records it: ``input.window_m``, ``input.t_pred_s`` (else the ego
+        channel's ``t_pred_s``) and the ego channel's front / mark / segments.  Manifests written before a
+        field existed keep ``base``'s value for it."""
+        inp, ego, kw = self.meta["input"], self.ego, {}
+        if inp.get("window_m") is not None:
+            kw["window_m"] = float(inp["window_m"])
+        t_pred = inp.get("t_pred_s", ego.get("t_pred_s") if ego else None)
+        if t_pred is not None:
+            kw["t_pred_s"] = float(t_pred)
+        if ego is not None:
+            kw.update(ego_front_m=float(ego["front_m"]), ego_mark_m=float(ego["mark_m"]),
+                      ego_segments=int(ego["segments"]))
+        return replace(base, **kw)
+
     @classmethod
     def load(cls, path: str | Path) -> PolicyRunner:
         meta, arrays = load_policy(path)
@@ -263,6 +279,9 @@ class AttendantRuntime:
                     self.state_policy[st] = policies[cand]
                     self.state_policy_name[st] = cand
                     break
+        # each policy's observation parameters: the config's, with the geometry its manifest records
+        self.state_obs: dict[UserState, ObsParams] = {st: p.obs_params(config.obs)
+                                                      for st, p in self.state_policy.items()}
         scale = next(iter(policies.values())).action_scale
         # a policy trained behind an acceleration-limited controller (robot.acc_v_max / acc_w_max) outputs
         # goal velocities for it: the safety layer then applies the tightest of those limits
@@ -421,10 +440,7 @@ class AttendantRuntime:
             others_pos=o_pos.astype(F32), others_vel=o_vel.astype(F32), others_valid=np.ones(o_pos.shape[0], bool),
             robot_cmd=np.asarray(self.safety.prev, F32),  # the command the robot is executing (ego motion)
         )
-        op = c.obs if policy.ego is None else replace(
-            c.obs, ego_front_m=float(policy.ego["front_m"]), ego_mark_m=float(policy.ego["mark_m"]),
-            ego_segments=int(policy.ego["segments"]))
-        obs = build_observation(kind, inp, policy.input_shape, op)
+        obs = build_observation(kind, inp, policy.input_shape, self.state_obs[self.state])
         req = policy.command(obs)
         info["requested"] = req
         info["action"] = req / policy.action_scale
