@@ -242,13 +242,14 @@ def predict_people(state: EnvState, phys: PhysicsParams, static: EnvStatic, step
                    ) -> tuple[jax.Array, jax.Array]:
     """The people's positions and velocities (steps, P, 2) at 1..steps periods ahead: the simulator's crowd
     model (:func:`attend_jax.sim.people_step`) rolled forward with the robot driving on at its current
-    command (its own pose integrated alongside), for ``DWAParams.model_predict``."""
+    command (its own pose integrated alongside), for ``DWAParams.model_predict``.  The order per period is
+    :func:`attend_jax.sim.physics_step`'s: the robot moves first and the people react to its new pose."""
     from attend_jax.sim import people_step
 
     def body(c: tuple, _: None) -> tuple:
         ppl, tgt, pose = c
-        ppl, tgt = people_step(ppl, tgt, state.discs, pose, state.robot.cmd, phys, static)
         pose = unicycle_step(pose, state.robot.cmd, phys.sim.dt)
+        ppl, tgt = people_step(ppl, tgt, state.discs, pose, state.robot.cmd, phys, static)
         return (ppl, tgt, pose), (ppl.pos, ppl.vel)
 
     _, (pos, vel) = jax.lax.scan(body, (state.people, state.target, state.robot.pose), None, length=steps)

@@ -108,15 +108,26 @@ def test_people_prediction_is_the_simulator_rolled_forward() -> None:
     from attend_jax.dwa import predict_people
     from attend_jax.sim import physics_step
 
+    from attend_jax.sim import people_step
+
     env, params, reset, _, _ = _env(crowd=6)
     _, st = reset(jax.random.key(3), params)
-    st = st.replace(robot=st.robot.replace(cmd=jnp.array([0.5, 0.2], jnp.float32)))
+    # the robot drives at 1 m/s towards a standing person 0.8 m ahead, so its social force on that person
+    # depends on which pose (this period's or the next) the person reacts to
+    pose = st.robot.pose
+    ahead = pose[:2] + 0.8 * jnp.array([jnp.cos(pose[2]), jnp.sin(pose[2])])
+    ppl = st.people.replace(pos=st.people.pos.at[1].set(ahead), vel=st.people.vel.at[1].set(jnp.zeros(2)))
+    st = st.replace(robot=st.robot.replace(cmd=jnp.array([1.0, 0.2], jnp.float32)), people=ppl)
     pos, vel = jax.jit(lambda s: predict_people(s, params.physics, env.static, 5))(st)
     assert pos.shape == (5,) + st.people.pos.shape and vel.shape == pos.shape
     new, _, _ = jax.jit(lambda k, s: physics_step(k, s, s.robot.cmd, params.physics, env.static))(
         jax.random.key(0), st)
-    np.testing.assert_allclose(np.asarray(pos[0]), np.asarray(new.people.pos), atol=1e-5)
-    np.testing.assert_allclose(np.asarray(vel[0]), np.asarray(new.people.vel), atol=1e-5)
+    np.testing.assert_allclose(np.asarray(pos[0]), np.asarray(new.people.pos), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(vel[0]), np.asarray(new.people.vel), atol=1e-6)
+    # reacting to the robot's current pose instead gives a visibly different push (the test can fail)
+    old, _ = jax.jit(lambda s: people_step(s.people, s.target, s.discs, s.robot.pose, s.robot.cmd, params.physics,
+                                           env.static))(st)
+    assert float(jnp.abs(old.vel[1] - new.people.vel[1]).max()) > 1e-3
     # the walking target moves on every predicted step
     steps = np.linalg.norm(np.diff(np.asarray(pos[:, 0]), axis=0), axis=-1)
     assert np.all(steps > 0.01)
