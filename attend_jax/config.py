@@ -144,6 +144,13 @@ class PerceptionConfig:
     vel_alpha: float = 0.5  # exponential smoothing factor of the finite-difference velocity (1 = raw)
     height_std: float = 0.04  # m
     yaw_std_deg: float = 15.0  # deg, body-orientation noise
+    # static: how the tracker estimates velocity.  "ema" (the SPEC's): exponential smoothing (vel_alpha) of
+    # the finite differences of the reported positions.  "kalman": a constant-velocity Kalman filter per
+    # person and axis (white-noise acceleration accel_std, measurement noise pos_std), as a people tracker
+    # on the robot would run; positions are still reported raw (sigma pos_std)
+    tracker: Literal["ema", "kalman"] = "ema"
+    accel_std: float = 1.0  # m/s^2, kalman: std of the white-noise acceleration of a walker
+    init_vel_std: float = 1.0  # m/s, kalman: velocity std of a new track (which starts at velocity 0)
 
 
 @dataclass(frozen=True)

@@ -106,9 +106,7 @@ def test_people_prediction_is_the_simulator_rolled_forward() -> None:
     # predict_people's first step is exactly the simulator's people update for the robot's current command
     # (oracle: physics_step), and later steps keep rolling the same model (the target keeps walking its plan)
     from attend_jax.dwa import predict_people
-    from attend_jax.sim import physics_step
-
-    from attend_jax.sim import people_step
+    from attend_jax.sim import people_step, physics_step
 
     env, params, reset, _, _ = _env(crowd=6)
     _, st = reset(jax.random.key(3), params)

@@ -74,3 +74,75 @@ def test_disabled_reports_truth_and_true_vel():
     np.testing.assert_array_equal(np.asarray(dets.pos), np.asarray(pos))
     np.testing.assert_allclose(np.asarray(dets.vel), np.broadcast_to(np.asarray(tv), (5, 1, 2)))
     np.testing.assert_allclose(np.asarray(dets.height), 1.7)
+
+
+def _kalman_oracle(z: np.ndarray, vis: np.ndarray, dt: float, r: float, qa: float, v0: float) -> np.ndarray:
+    """Velocities of a textbook constant-velocity Kalman filter (matrix form, float64) for one person, axes
+    independent: x = (p, v), F = [[1, dt], [0, 1]], Q = qa^2 G G^T with G = (dt^2/2, dt), H = (1, 0), R = r^2;
+    a (re)appearing track starts at (z, 0) with covariance diag(r^2, v0^2) and reports 0."""
+    f = np.array([[1.0, dt], [0.0, 1.0]])
+    g = np.array([[dt * dt / 2.0], [dt]])
+    q = qa * qa * (g @ g.T)
+    h = np.array([[1.0, 0.0]])
+    out = np.zeros_like(z)
+    x = c = None
+    for t in range(z.shape[0]):
+        if not vis[t]:
+            x = None
+            continue
+        if x is None:
+            x = np.stack([z[t], np.zeros(2)])  # (2 state, 2 axes)
+            c = np.diag([r * r, v0 * v0])
+        else:
+            x, c = f @ x, f @ c @ f.T + q
+            k = c @ h.T / (h @ c @ h.T + r * r)  # (2, 1)
+            x = x + k @ (z[t][None, :] - h @ x)
+            c = (np.eye(2) - k @ h) @ c
+        out[t] = x[1]
+    return out
+
+
+def test_kalman_velocity_equals_a_textbook_filter():
+    """tracker = kalman: the reported velocity is the matrix-form filter's run on the reported positions,
+    through a visibility gap (the track restarts at velocity 0); positions stay the raw measurements."""
+    t = 60
+    tt = np.arange(t) * 0.1
+    true = np.stack([1.1 * tt, 0.3 * np.sin(tt)], -1)[:, None, :].astype(np.float32)
+    vis = np.ones((t, 1), bool)
+    vis[25:29] = False
+    params = PerceptionParams(kalman=True, accel_std=0.8, init_vel_std=1.2)
+    dets = _run(params, jnp.asarray(true), jnp.asarray(vis), seed=5)
+    z = np.asarray(dets.pos, np.float64)[:, 0]
+    want = _kalman_oracle(z, vis[:, 0], 0.1, 0.05, 0.8, 1.2)
+    got = np.asarray(dets.vel)[:, 0]
+    np.testing.assert_allclose(got[vis[:, 0]], want[vis[:, 0]], atol=2e-4)
+    assert np.all(got[[0, 29]] == 0.0) and np.all(got[~vis[:, 0]] == 0.0)
+    err = z[vis[:, 0]] - true[vis[:, 0], 0]
+    assert 0.035 < err.std() < 0.065  # raw measurements, not the filtered positions
+
+
+def test_kalman_velocity_is_much_less_noisy_than_the_ema():
+    # 50 walkers at a constant 1.0 m/s: after the start-up the filter's velocity error is well under half the
+    # EMA's (SPEC defaults: pos_std 0.05 m, vel_alpha 0.5, dt 0.1 s)
+    t, n = 300, 50
+    tt = jnp.arange(t, dtype=jnp.float32)[:, None] * 0.1
+    pos = jnp.stack([tt * jnp.ones((1, n)), jnp.zeros((t, n))], -1)
+    vis = jnp.ones((t, n), bool)
+    rmse = {}
+    for name, prm in (("ema", PerceptionParams()), ("kalman", PerceptionParams(kalman=True))):
+        v = np.asarray(_run(prm, pos, vis, seed=2).vel)[50:]
+        rmse[name] = float(np.sqrt(((v - np.array([1.0, 0.0])) ** 2).mean()))
+    assert rmse["kalman"] < 0.5 * rmse["ema"], rmse
+
+
+def test_tracker_config_and_case_list():
+    from attend_jax.config import load_config
+    from attend_jax.evaluation import case_list_version
+
+    assert PerceptionParams.from_config(PerceptionConfig(tracker="kalman")).kalman
+    assert not PerceptionParams.from_config(PerceptionConfig()).kalman
+    route = "env.designated_route=true"  # as the protocol runs
+    base = case_list_version(load_config("configs/walk.yaml", [route]), "configs/worlds/env2.yaml", 500)
+    assert base == "cases-v2-walk-n500-9aabd91201"  # the fields added later leave the published name alone
+    assert case_list_version(load_config("configs/walk.yaml", [route, "perception.tracker=kalman"]),
+                             "configs/worlds/env2.yaml", 500) != base
