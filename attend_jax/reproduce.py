@@ -365,9 +365,29 @@ def _md_row(cells: Sequence[str]) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+def trainer_label(t: Any) -> str:
+    """What a ``train`` config section trains, in words: DDPG, or TD3 when all three TD3 switches are on (the
+    switches named otherwise), + BC with its weight, the expert driving the env steps or labelling them, and
+    an initial actor."""
+    td3 = [n for n, on in (("twin critics", t.twin_critics), ("target smoothing", t.target_noise > 0.0),
+                           ("policy delay", t.policy_delay > 1)) if on]
+    algo = "TD3" if len(td3) == 3 else "DDPG" + (f" with {', '.join(td3)}" if td3 else "")
+    parts = [f"{algo}+BC (bc_alpha {t.bc_alpha:g})" if t.bc_alpha > 0.0 else algo]
+    if t.expert_steps > 0:
+        span = "all" if t.expert_steps >= t.total_env_steps else f"the first {t.expert_steps:,}"
+        parts.append(f"the `{t.expert}` expert drives {span} env steps (OU noise sigma {t.ou_sigma:g})")
+    if t.expert_labels:
+        parts.append(f"BC toward the `{t.expert}` expert's action at every visited state")
+    if t.init_actor:
+        parts.append(f"actor initialised from `{t.init_actor}`")
+    return ", ".join(parts)
+
+
 def table_markdown(result: dict[str, Any]) -> str:
     """The markdown of a Table III / IV result (see :func:`reproduce_table`)."""
     spec = TABLES[result["table"]]
+    trainer = result.get("trainer") or trainer_label(load_config(
+        result["config"], [*result["overrides"], f"train.total_env_steps={result['budget_env_steps']}"]).train)
     versions = sorted({r["report"]["case_list_version"] for r in result["rows"]})
     res = sorted({r["resolution"] for r in result["rows"]})
     title = spec.title.replace("N x N", " / ".join(f"{n}x{n}" for n in res))
@@ -376,7 +396,8 @@ def table_markdown(result: dict[str, Any]) -> str:
     lines = [
         f"### {title}",
         "",
-        f"- Ours: DDPG trained on `{result['train_world']}` (scenario `walk`) for **{result['budget_env_steps']:,} "
+        f"- Ours: {trainer}; trained on `{result['train_world']}` (scenario `walk`) for "
+        f"**{result['budget_env_steps']:,} "
         f"env steps per row**, evaluated with the protocol on `{result['test_world']}`, {result['trials']} trials, "
         f"case list `{', '.join(versions)}`" + (f", episodes cut at {result['max_steps']} steps"
                                                  if result["max_steps"] else "") + ".",
@@ -483,7 +504,7 @@ def reproduce_table(table: str, budget_env_steps: int, trials: int = 500, out: s
     result = {
         "table": table, "budget_env_steps": int(budget_env_steps), "trials": int(trials),
         "max_steps": max_steps, "config": str(config), "overrides": list(overrides), "command": command,
-        "train_world": base.env.world, "test_world": base.env.test_world,
+        "train_world": base.env.world, "test_world": base.env.test_world, "trainer": trainer_label(cfg.train),
         "case_list_versions": sorted({r["report"]["case_list_version"] for r in results}),
         "paper_source": PAPER_REF, "wall_s": time.perf_counter() - t0, "rows": results,
     }

@@ -197,12 +197,14 @@ def test_table_markdown_puts_our_row_beside_the_papers():
     result = {"table": "table4", "budget_env_steps": 12345, "trials": 4, "max_steps": None,
               "command": "python scripts/reproduce.py table4 --budget-env-steps 12345",
               "train_world": "configs/worlds/env1.yaml", "test_world": "configs/worlds/env2.yaml",
+              "trainer": "TD3+BC (bc_alpha 2.5)",
               "rows": [{"label": "38", "resolution": 38, "report": _fake_report(), "paper": dataclasses.asdict(row.paper),
                         "train": {"env_steps": 12345, "updates": 7, "wall_s": 9.87, "env_steps_per_s": 1250.4},
                         "network": "conv_small", "status": "trained", "run_dir": "r/ldm-n38"}]}
     md = rp.table_markdown(result)
     assert "12,345 env steps per row" in md and "cases-v2-walk-n4-0123456789" in md and result["command"] in md
     assert md.startswith("### Table IV: local-map resolution, LDM")
+    assert "- Ours: TD3+BC (bc_alpha 2.5); trained on `configs/worlds/env1.yaml`" in md
     assert _ours_line(md, "38")[2:] == ["5.6", "4", "1", "2", "3", "-21.0", "1.3", "-3.0", "-0.3", "-8.9",
                                         "-10.0", "12.3", "0"]
     paper = next(ln for ln in md.splitlines() if ln.startswith("| 38 | paper |"))
@@ -210,6 +212,18 @@ def test_table_markdown_puts_our_row_beside_the_papers():
     assert "| 38 | conv_small | 12345 | 7 | 9.9 | 1250 | trained | `r/ldm-n38` |" in md
     no_goal = rp.table_markdown({**result, "rows": [{**result["rows"][0], "report": _fake_report(avg_duration_s=None)}]})
     assert _ours_line(no_goal, "38")[-2] == "–"
+
+
+def test_trainer_label_names_what_the_train_section_trains():
+    assert rp.trainer_label(load_config(WALK).train) == "DDPG"
+    sets = ["train.total_env_steps=500000", "train.expert_steps=500000", "train.twin_critics=true",
+            "train.target_noise=0.2", "train.policy_delay=2", "train.bc_alpha=2.5", "train.ou_sigma=0.05"]
+    assert rp.trainer_label(load_config(WALK, sets).train) == (
+        "TD3+BC (bc_alpha 2.5), the `geometric` expert drives all env steps (OU noise sigma 0.05)")
+    part = load_config(WALK, ["train.total_env_steps=500000", "train.expert_steps=100000", "train.twin_critics=true",
+                              "train.expert=dwa", "train.expert_labels=true"]).train
+    assert rp.trainer_label(part) == ("DDPG with twin critics, the `dwa` expert drives the first 100,000 env steps "
+                                      "(OU noise sigma 0.3), BC toward the `dwa` expert's action at every visited state")
 
 
 def test_table1_markdown_from_a_report():
