@@ -9,7 +9,7 @@ table1: the user-state classifier (the paper's cascade and the HMM filter on the
 attend_jax/classify_data.py); writes <out>/table1.json and <out>/table1.md.
 
 table3 (LID, LM, LDM, OI at 50x50) / table4 (LDM at N = 25, 38, 50, 75, 100): for each row, trains one
-DDPG policy on env1 (configs/walk.yaml + the row's obs.kind / obs.resolution + --set overrides) for
+policy (the config's train section: DDPG by default; --set train.* chooses TD3 / BC / demonstrations) on env1 (configs/walk.yaml + the row's obs.kind / obs.resolution + --set overrides) for
 --budget-env-steps env steps (summed over envs), evaluates it with the protocol on env2 (--trials seeded
 cases) and writes <out>/<table>.json (all rows), <out>/<table>.md (our row beside the paper's, with the
 budget, this command and the case-list version) and <out>/<table>_curves.png (in-training eval success and
