@@ -313,6 +313,15 @@ def read_curves(run_dir: str | Path) -> dict[str, list[float]]:
     return out
 
 
+def time_to_success(curve: dict[str, list[float]], threshold: float) -> float | None:
+    """Wall time [s] of the first in-training evaluation whose success rate reached ``threshold`` (a curve of
+    :func:`read_curves`), or None if none did."""
+    for wall, rate in zip(curve["wall_s"], curve["success_rate"], strict=True):
+        if rate >= threshold:
+            return wall
+    return None
+
+
 def plot_curves(curves: dict[str, dict[str, list[float]]], path: str | Path, title: str) -> Path:
     """2 x 2 PNG: eval success rate (top) and eval return (bottom) against env steps (left) and wall time
     (right), one line per row label in ``curves``."""

@@ -27,18 +27,22 @@ def main() -> None:
     args = ap.parse_args()
 
     def go() -> None:
+        from attend_jax.config import ConfigError
         from attend_jax.plots import plot_outcome_bars
 
         reports = {}
         for item in args.report:
             label, sep, path = item.partition("=")
             if not sep or not label:
-                raise ValueError(f"--report {item!r}: expected LABEL=FILE")
+                raise ConfigError(f"--report {item!r}: expected LABEL=FILE")
             p = Path(path)
             if not p.is_file():
                 raise FileNotFoundError(f"--report {label}: no file {p}")
             reports[label] = json.loads(p.read_text())
-        frac = plot_outcome_bars(reports, args.out, args.title)
+        try:
+            frac = plot_outcome_bars(reports, args.out, args.title)
+        except ValueError as e:  # a report without the counts
+            raise ConfigError(str(e)) from None
         print(json.dumps({k: [round(float(v), 4) for v in row] for k, row in zip(reports, frac, strict=True)}))
 
     run_cli(go)
