@@ -62,7 +62,7 @@ from attend_jax.env import AttendEnv, EnvParams, make_env, resolve_path
 from attend_jax.rewards import body_frame_position
 from attend_jax.robot import wrap_angle
 from attend_jax.scenarios import PH_WALK
-from attend_jax.sim import collision_kind
+from attend_jax.sim import collision_kind, target_in_window
 from attend_jax.types import EnvState
 from attend_jax.user_state import UserState
 
@@ -147,7 +147,7 @@ def _per_case_init(k: int, n_others: int, terms: tuple[str, ...]) -> dict[str, A
         "min_dist_m": jnp.full((k,), jnp.inf, jnp.float32), "min_clearance_m": jnp.full((k,), jnp.inf, jnp.float32),
         "intrusions": jnp.zeros((k,), jnp.int32), "intrusion_steps": jnp.zeros((k,), jnp.int32),
         "zone_steps": jnp.zeros((k,), jnp.int32), "jerk_abs": jnp.zeros((k, 2), jnp.float32),
-        "collision_with": jnp.zeros((k,), jnp.int32), "lost_outrun": zb,
+        "collision_with": jnp.zeros((k,), jnp.int32), "lost_outrun": zb, "lost_in_window": zb,
         "end_phase": jnp.full((k,), -1, jnp.int32),
     }
 
@@ -163,7 +163,8 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
     ``min_dist_m`` / ``min_clearance_m`` (K,) f32 (inf with no other person), ``intrusions`` /
     ``intrusion_steps`` / ``zone_steps`` (K,) i32, ``jerk_abs`` (K, 2) f32 sums, ``collision_with`` (K,) i32
     (index into :data:`COLLISION_KINDS` at the collision step), ``lost_outrun`` (K,) bool (lost while the
-    target's speed exceeded the robot's ``v_max``), ``end_phase`` (K,) i32 (the target's scenario phase,
+    target's speed exceeded the robot's ``v_max``), ``lost_in_window`` (K,) bool (lost with the target's disc
+    inside the window, i.e. occluded), ``end_phase`` (K,) i32 (the target's scenario phase,
     index into :data:`PHASES`, on the step that ended the case; -1 while running).  Pure; jit it.
     """
     k = keys.shape[0]
@@ -196,6 +197,8 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
         ckind = jax.vmap(lambda st: collision_kind(st.robot.pose, st.people, st.discs, phys))(new)
         # lost while the target walked faster than the robot can drive: a case no policy could have kept
         outrun = jnp.linalg.norm(ppl.vel[:, 0], axis=-1) > phys.robot.v_max
+        # lost with the target's disc inside the window: no beam reached it (occluded), it was not too far
+        in_win = jax.vmap(target_in_window, in_axes=(0, 0, None))(new.robot.pose, ppl.pos[:, 0], phys.sim)
         out = {
             "return": acc["return"] + lf * reward,
             "length": acc["length"] + li,
@@ -213,6 +216,7 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
             "jerk_abs": acc["jerk_abs"] + lf[:, None] * jerk,
             "collision_with": jnp.where(live & info["collision"], ckind, acc["collision_with"]),
             "lost_outrun": acc["lost_outrun"] | (live & info["lost"] & outrun),
+            "lost_in_window": acc["lost_in_window"] | (live & info["lost"] & in_win),
             # the target's scenario phase on the step that ended the episode (where a failure happened)
             "end_phase": jnp.where(live & (term | trunc), jnp.where(
                 (new.target.phase == PH_WALK) & (new.target.dwell_kind > 0), PHASES.index("walk_on"),
@@ -281,6 +285,8 @@ def summarise_protocol(per_case: dict[str, Any], dt: float) -> dict[str, Any]:
         "collision_with": {name: int(((np.asarray(pc["collision_with"]) == i) & flag["collision"]).sum())
                            for i, name in enumerate(COLLISION_KINDS) if name != "none"},
         "lost_target_faster_than_robot": int(np.asarray(pc["lost_outrun"], bool).sum()),
+        # lost episodes whose target was inside the window at the lost step (occluded: no beam on it)
+        "lost_target_in_window": int(np.asarray(pc["lost_in_window"], bool).sum()),
         "failures_by_phase": {
             o: {name: int((flag[o] & (np.asarray(pc["end_phase"]) == i)).sum()) for i, name in enumerate(PHASES)}
             for o in ("collision", "lost")},

@@ -169,11 +169,17 @@ def robot_collides(pose: jax.Array, ppl: PeopleState, discs: jax.Array, p: Physi
     return collision_kind(pose, ppl, discs, p) > 0
 
 
+def target_in_window(pose: jax.Array, target_pos: jax.Array, sp: SimParams) -> jax.Array:
+    """() bool, part of the target's disc (centre ``target_pos`` (2,) [m]) lies inside the robot's local-map
+    window (the window half of the lost rule)."""
+    rel = to_body_frame(target_pos, pose)
+    half = 0.5 * sp.window_m + sp.person_radius
+    return (jnp.abs(rel[0]) <= half) & (jnp.abs(rel[1]) <= half)
+
+
 def target_observed(pose: jax.Array, ppl: PeopleState, visible: jax.Array, sp: SimParams) -> jax.Array:
     """Part of the target's disc inside the window and at least one beam on it (SPEC "Episode ends")."""
-    rel = to_body_frame(ppl.pos[0], pose)
-    half = 0.5 * sp.window_m + sp.person_radius
-    return visible[0] & (jnp.abs(rel[0]) <= half) & (jnp.abs(rel[1]) <= half)
+    return visible[0] & target_in_window(pose, ppl.pos[0], sp)
 
 
 def reset_physics(key: jax.Array, p: PhysicsParams, static: EnvStatic, mjx_backend: MJXBackend | None = None

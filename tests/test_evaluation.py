@@ -9,6 +9,7 @@ import math
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
@@ -79,7 +80,7 @@ def _per_case() -> dict:
         "intrusions": np.array([1, 2, 0, 0], np.int32), "intrusion_steps": np.array([10, 20, 0, 0], np.int32),
         "zone_steps": np.array([50, 0, 5, 233], np.int32), "jerk_abs": np.tile(f(1.0, 2.0), (4, 1)) * 144,
         "collision_with": np.array([0, 2, 1, 0], np.int32), "lost_outrun": b(0, 0, 1, 0),
-        "end_phase": np.array([4, 0, 5, -1], np.int32),
+        "lost_in_window": b(0, 0, 1, 0), "end_phase": np.array([4, 0, 5, -1], np.int32),
     }
 
 
@@ -98,7 +99,7 @@ def test_summary_from_hand_made_cases():
     assert r["preferred_zone_frac"] == pytest.approx(288 / 576)
     assert r["mean_abs_jerk"] == pytest.approx({"linear_m_s3": 1.0, "angular_rad_s3": 2.0})
     assert r["collision_with"] == {"target": 1, "other": 1, "static": 0}
-    assert r["lost_target_faster_than_robot"] == 1
+    assert r["lost_target_faster_than_robot"] == 1 and r["lost_target_in_window"] == 1
     zero = dict.fromkeys(("walk", "turn", "dwell", "stand_up", "done", "walk_on"), 0)
     assert r["failures_by_phase"] == {"collision": {**zero, "walk": 1, "walk_on": 1}, "lost": {**zero, "walk_on": 1}}
     json.dumps(r, allow_nan=False)
@@ -192,8 +193,20 @@ def test_robot_placed_on_a_person_collides_at_once(proto):
     assert int(pc["collision_with"][0]) == 1  # the target
     assert int(pc["end_phase"][0]) == 0  # walking (no dwell yet)
     assert pc["reward_terms"]["episode_end"][0] == pytest.approx(-10.0)
+    assert not bool(pc["lost_in_window"][0])
     r = proto.report(pc)
     assert r["collision"] >= 1 and r["goal"] + r["time_limit"] + r["unfinished"] <= K - 1
+
+
+def test_target_in_window_hand_points():
+    # window 2.5 m, person radius 0.25 m: part of the disc is inside while |x|, |y| <= 1.5 m in the robot frame
+    from attend_jax.sim import target_in_window
+
+    sp = SimpleNamespace(window_m=2.5, person_radius=0.25)
+    pose = jnp.array([1.0, 2.0, math.pi / 2])  # at (1, 2) facing +y: body x = world +y, body y = world -x
+    for xy, want in (((1.0, 3.49), True), ((1.0, 3.51), False), ((1.0, 0.51), True), ((1.0, 0.49), False),
+                     ((2.49, 2.0), True), ((-0.51, 2.0), False), ((2.4, 3.4), True), ((2.6, 3.4), False)):
+        assert bool(target_in_window(pose, jnp.array(xy), sp)) is want, xy
 
 
 def _oracle(proto: Protocol, case: int) -> dict:
@@ -243,6 +256,13 @@ def _oracle(proto: Protocol, case: int) -> dict:
         for o in ("success", "collision", "lost", "time_limit"):
             if bool(info[o]):
                 out["flags"].add(o)
+        if bool(info["lost"]):  # the target's disc in the 2.5 m window, by hand
+            rp = np.asarray(new.robot.pose)
+            d = np.asarray(new.people.pos[0]) - rp[:2]
+            bx = math.cos(rp[2]) * d[0] + math.sin(rp[2]) * d[1]
+            by = -math.sin(rp[2]) * d[0] + math.cos(rp[2]) * d[1]
+            if max(abs(bx), abs(by)) <= 1.25 + r_person:
+                out["flags"].add("lost_in_window")
         if bool(term) or bool(trunc):
             break
         s = new
@@ -255,7 +275,7 @@ def test_metrics_match_host_loop_oracle(proto):
     for i in range(K):
         o = _oracle(proto, i)
         assert int(pc["length"][i]) == o["length"]
-        assert {f for f in ("success", "collision", "lost", "time_limit") if pc[f][i]} == o["flags"]
+        assert {f for f in ("success", "collision", "lost", "time_limit", "lost_in_window") if pc[f][i]} == o["flags"]
         assert float(pc["return"][i]) == pytest.approx(o["return"], rel=1e-4, abs=1e-3)
         for n, v in o["terms"].items():
             assert float(pc["reward_terms"][n][i]) == pytest.approx(v, rel=1e-4, abs=1e-3)
