@@ -189,6 +189,10 @@ class RewardConfig:
     s_d: float = 16.0  # 1/m^2, eqs. (6)-(7)
     s_th: float = 8.0  # 1/rad^2, eqs. (6)-(7)
     companion_prior: str = ""  # file with fitted distrib(x, y) lobes; "" = the spec's default lobes
+    # static: score every step with the reward set of the target's TRUE state at that step (as the combined
+    # scenario always does) instead of the scenario's set.  The sit / talk scenarios start with the user
+    # walking to the chair / partner; with false (the default) that walk is scored by eqs. (6) / (7)
+    by_true_state: bool = False
 
 
 @dataclass(frozen=True)

@@ -129,7 +129,7 @@ class AttendEnv:
         ppl = state.people
         args = (state.robot.pose, state.robot.prev_cmd, state.robot.cmd, ppl.pos[0], ppl.yaw[0], collision, lost,
                 params.physics.sim.dt, params.reward)
-        if self.static.scenario == "combined":
+        if self.static.scenario == "combined" or self.static.reward_by_state:
             return rewards.reward_terms_by_state(state.target.user_state, *args)
         return rewards.reward_terms(self.static.scenario, *args)
 

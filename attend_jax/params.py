@@ -41,6 +41,7 @@ class EnvStatic:
     #: the analytic raycast; "mjx" = MuJoCo MJX rigid body, contacts and ``mjx.ray`` (the compiled model is not
     #: part of this hashable record: :class:`attend_jax.env.AttendEnv` holds it and passes it to the sim).
     backend: str = "kinematic"
+    reward_by_state: bool = False  # reward.by_true_state: the reward set follows the target's true state
 
     @classmethod
     def from_config(cls, cfg: Config) -> EnvStatic:
@@ -52,6 +53,7 @@ class EnvStatic:
             k_others=cfg.obs.k_others, oi_height=cfg.obs.oi_height, oi_width=cfg.obs.oi_width,
             plan_len=cfg.env.max_route_points + 4, backend=cfg.sim.backend, ego_motion=cfg.obs.ego_motion,
             ego_mark_m=cfg.obs.ego_mark_m, ego_segments=cfg.obs.ego_segments,
+            reward_by_state=cfg.reward.by_true_state,
         )
 
 

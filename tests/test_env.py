@@ -300,3 +300,34 @@ def test_acceleration_limit_of_the_robot_controller() -> None:
     np.testing.assert_allclose(cmds[2], [0.3, 0.6], atol=1e-6)  # two periods from rest at the limits
     with pytest.raises(ConfigError, match="robot.acc_v_max"):
         make_env(load_config("configs/base.yaml", ["robot.acc_v_max=-1.0"]))
+
+
+def test_reward_by_true_state_switch() -> None:
+    # reward.by_true_state: a sit-scenario step is scored with the walking set while the user walks to the
+    # chair and with the sitting set once it sits; the default scores every step with the sitting set
+    from attend_jax import rewards
+
+    cfgs = {b: load_config("configs/sit.yaml", [f"reward.by_true_state={str(b).lower()}", "obs.kind=lid"])
+            for b in (False, True)}
+    env_f, params = make_env(cfgs[False])
+    env_t, _ = make_env(cfgs[True])
+    _, st = jax.jit(env_f.reset)(jax.random.key(3), params)
+    # the robot on the walking prior's left lobe, (-0.2, +0.7) m in the target's frame, facing its way
+    ty, tp = st.people.yaw[0], st.people.pos[0]
+    lobe = tp + jnp.array([-0.2 * jnp.cos(ty) - 0.7 * jnp.sin(ty), -0.2 * jnp.sin(ty) + 0.7 * jnp.cos(ty)])
+    st = st.replace(robot=st.robot.replace(cmd=jnp.array([0.4, 0.1], jnp.float32),
+                                           pose=jnp.array([lobe[0], lobe[1], ty], jnp.float32)))
+    assert int(st.target.user_state) == UserState.WALKING
+    args = lambda s: (s.robot.pose, s.robot.prev_cmd, s.robot.cmd, s.people.pos[0], s.people.yaw[0],  # noqa: E731
+                      jnp.asarray(False), jnp.asarray(False), params.physics.sim.dt, params.reward)
+    sitting = st.replace(target=st.target.replace(user_state=jnp.asarray(UserState.SITTING, st.target.user_state.dtype)))
+    for s, by_state in ((st, "walk"), (sitting, "sit")):
+        got_t = env_t.reward_terms(s, jnp.asarray(False), jnp.asarray(False), params)
+        got_f = env_f.reward_terms(s, jnp.asarray(False), jnp.asarray(False), params)
+        want_t, want_f = rewards.reward_terms(by_state, *args(s)), rewards.reward_terms("sit", *args(s))
+        for k in ("relative_position", "heading", "total"):
+            assert float(got_t[k]) == pytest.approx(float(want_t[k]), abs=1e-6), (by_state, k)
+            assert float(got_f[k]) == pytest.approx(float(want_f[k]), abs=1e-6), k
+    # the walking and sitting sets differ at this pose (the lobe's peak against far off the sitting spot)
+    assert float(rewards.reward_terms("walk", *args(st))["relative_position"]) > 0.9
+    assert float(rewards.reward_terms("sit", *args(st))["relative_position"]) < 0.5
