@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 
 def expected_errors() -> tuple[type[BaseException], ...]:
@@ -30,3 +31,23 @@ def run_cli(fn: Callable[[], None]) -> None:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         sys.exit(130)
+
+
+def labelled_files(items: list[str], flag: str, need: str | None = None) -> dict[str, Path]:
+    """``LABEL=PATH`` arguments of a repeatable ``flag`` as {label: path}.  ``need``: a file that must exist
+    (``None``: the path itself, else that name inside it).  A malformed item raises ConfigError, a missing
+    file FileNotFoundError, both naming the flag (one line via :func:`run_cli`)."""
+    from attend_jax.config import ConfigError
+
+    out: dict[str, Path] = {}
+    for item in items:
+        label, sep, path = item.partition("=")
+        if not sep or not label:
+            raise ConfigError(f"{flag} {item!r}: expected LABEL={'FILE' if need is None else 'DIR'}")
+        p = Path(path)
+        f = p if need is None else p / need
+        if not f.is_file():
+            raise FileNotFoundError(f"{flag} {label}: no {'file ' + str(p) if need is None else need + ' in ' + path}")
+        out[label] = p
+    return out
+

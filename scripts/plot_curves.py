@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from attend_jax.cli import run_cli  # noqa: E402
+from attend_jax.cli import labelled_files, run_cli  # noqa: E402
 
 
 def main() -> None:
@@ -32,17 +32,9 @@ def main() -> None:
     args = ap.parse_args()
 
     def go() -> None:
-        from attend_jax.config import ConfigError
         from attend_jax.reproduce import plot_curves, read_curves, time_to_success
 
-        curves = {}
-        for item in args.run:
-            label, sep, path = item.partition("=")
-            if not sep or not label:
-                raise ConfigError(f"--run {item!r}: expected LABEL=DIR")
-            if not (Path(path) / "log.jsonl").is_file():
-                raise FileNotFoundError(f"--run {label}: no log.jsonl in {path}")
-            curves[label] = read_curves(path)
+        curves = {label: read_curves(p) for label, p in labelled_files(args.run, "--run", "log.jsonl").items()}
         plot_curves(curves, args.out, args.title)
         out = {label: {"evals": [{"env_steps": s, "wall_s": round(w, 1), "success_rate": r}
                                  for s, w, r in zip(c["env_steps"], c["wall_s"],

@@ -16,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from attend_jax.cli import run_cli  # noqa: E402
+from attend_jax.cli import labelled_files, run_cli  # noqa: E402
 
 
 def main() -> None:
@@ -30,15 +30,7 @@ def main() -> None:
         from attend_jax.config import ConfigError
         from attend_jax.plots import plot_outcome_bars
 
-        reports = {}
-        for item in args.report:
-            label, sep, path = item.partition("=")
-            if not sep or not label:
-                raise ConfigError(f"--report {item!r}: expected LABEL=FILE")
-            p = Path(path)
-            if not p.is_file():
-                raise FileNotFoundError(f"--report {label}: no file {p}")
-            reports[label] = json.loads(p.read_text())
+        reports = {label: json.loads(p.read_text()) for label, p in labelled_files(args.report, "--report").items()}
         try:
             frac = plot_outcome_bars(reports, args.out, args.title)
         except ValueError as e:  # a report without the counts
