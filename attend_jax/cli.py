@@ -45,9 +45,9 @@ def labelled_files(items: list[str], flag: str, need: str | None = None) -> dict
         if not sep or not label:
             raise ConfigError(f"{flag} {item!r}: expected LABEL={'FILE' if need is None else 'DIR'}")
         p = Path(path)
-        f = p if need is None else p / need
-        if not f.is_file():
-            raise FileNotFoundError(f"{flag} {label}: no {'file ' + str(p) if need is None else need + ' in ' + path}")
+        if need is None and not p.is_file():
+            raise FileNotFoundError(f"{flag} {label}: no file {p}")
+        if need is not None and not (p / need).is_file():
+            raise FileNotFoundError(f"{flag} {label}: no {need} in {path}")
         out[label] = p
     return out
-

@@ -9,10 +9,10 @@ against predictions of the people; the first command of every candidate therefor
 window* around the current command.  It returns the cheapest candidate's first command (or, with
 ``goal_velocity``, its goal velocity).
 
-People prediction (the ``dwa`` config section, :class:`attend_jax.config.DWAConfig`): by default (``model_predict``) the people are predicted by rolling the
-simulator's own crowd model forward (:func:`predict_people`: the social force and the target's scenario
-machine, :func:`attend_jax.sim.people_step`, with the robot driving on at its current command), so a walker's
-push on the target is seen coming; with ``plan_aware`` only, the target walks its plan and the others keep
+People prediction (the ``dwa`` config section, :class:`attend_jax.config.DWAConfig`): by default
+(``model_predict``) the people are predicted by rolling the simulator's own crowd model forward
+(:func:`predict_people`: the social force and the target's scenario machine, :func:`attend_jax.sim.people_step`,
+with the robot driving on at its current command), so a walker's push on the target is seen coming; with ``plan_aware`` only, the target walks its plan and the others keep
 their velocity; with neither, everybody keeps their velocity (the session-2 teacher).  Where the chosen side
 spot is blocked by a wall or a static disc, the other side is taken, else the spot straight behind the target
 (``fall_behind``).  Cost of one candidate (all terms summed over the horizon steps k = 1..H, time-weighted
@@ -33,7 +33,8 @@ towards the end):
 
 Inputs are privileged: the true positions and velocities of the people (from the env state), the target's
 plan, the crowd model itself and the world's walls and discs (a map).  That is deliberate for a teacher
-("learning by cheating", Chen et al. 2019); the student sees only its observation.  The geometric attendant uses the detector's tracks.
+("learning by cheating", Chen et al. 2019); the student sees only its observation.  The geometric attendant
+uses the detector's tracks.
 """
 
 from __future__ import annotations

@@ -166,10 +166,9 @@ def check_config(cfg: Config) -> None:
         if getattr(d, key) < 2:
             raise ConfigError(f"dwa.{key}: needs at least 2 candidates (a grid from the lowest to the highest), "
                               f"got {getattr(d, key)}")
-    for key in ("horizon_steps", "lead_steps"):
-        if getattr(d, key) < (1 if key == "horizon_steps" else 0):
-            raise ConfigError(f"dwa.{key}: must be >= {1 if key == 'horizon_steps' else 0} periods, "
-                              f"got {getattr(d, key)}")
+    for key, lowest in (("horizon_steps", 1), ("lead_steps", 0)):
+        if getattr(d, key) < lowest:
+            raise ConfigError(f"dwa.{key}: must be >= {lowest} periods, got {getattr(d, key)}")
     for key in ("acc_v", "acc_w"):
         if getattr(d, key) <= 0.0:
             raise ConfigError(f"dwa.{key}: must be > 0, got {getattr(d, key)}")

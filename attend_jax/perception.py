@@ -159,24 +159,26 @@ def detect(
     pos = true_pos + en * params.pos_std * jax.random.normal(k_pos, (n, 2))
     height = true_height + en * params.height_std * jax.random.normal(k_h, (n,))
     yaw = wrap_angle(true_yaw + en * params.yaw_std * jax.random.normal(k_yaw, (n,)))
+    vis = jnp.asarray(visible, bool)
     if params.kalman:
         meas_var = (en * jnp.asarray(params.pos_std, jnp.float32)) ** 2
         kf_pos, vel_est, kf_cov = kalman_update(pos, tracks, params, dt, meas_var)
+        kf_pos, kf_cov = jnp.where(vis[:, None], kf_pos, 0.0), jnp.where(vis[:, None], kf_cov, 0.0)
     else:
         diff = (pos - tracks.last_pos) / dt
         smoothed = params.vel_alpha * diff + (1.0 - params.vel_alpha) * tracks.vel
         vel_est = jnp.where(tracks.initialised[:, None], smoothed, 0.0)
+        kf_pos, kf_cov = tracks.kf_pos, tracks.cov  # unused by the EMA
     if true_vel is None:
         vel = vel_est
     else:
         vel = en * vel_est + (1.0 - en) * true_vel
-    vis = jnp.asarray(visible, bool)
     new_tracks = TrackState(
         last_pos=jnp.where(vis[:, None], pos, tracks.last_pos),
         vel=jnp.where(vis[:, None], vel_est, 0.0),
         initialised=vis,
-        kf_pos=jnp.where(vis[:, None], kf_pos, 0.0) if params.kalman else tracks.kf_pos,
-        cov=jnp.where(vis[:, None], kf_cov, 0.0) if params.kalman else tracks.cov,
+        kf_pos=kf_pos,
+        cov=kf_cov,
     )
     det = Detections(
         pos=jnp.where(vis[:, None], pos, tracks.last_pos).astype(jnp.float32),

@@ -4,8 +4,9 @@
   (the paper's cascade and the HMM filter on the synthetic stand-in for the paper's lab dataset, which is
   not public) and writes ``table1.json`` + ``table1.md``.
 - **Table III** (representations LID / LM / LDM / OI at 50 x 50) and **Table IV** (LDM at N = 25, 38, 50,
-  75, 100): :func:`reproduce_table` trains one policy per row (the config's ``train`` section: plain DDPG by default, or TD3+BC on expert
-  demonstrations with the --set overrides of docs/RESULTS.md) on ``env.world`` (env1) with the walk
+  75, 100): :func:`reproduce_table` trains one policy per row (the config's ``train`` section: plain DDPG
+  by default, or TD3+BC on expert demonstrations with the --set overrides of docs/RESULTS.md) on
+  ``env.world`` (env1) with the walk
   scenario of ``configs/walk.yaml`` and a stated env-step budget per row, evaluates each with the protocol
   (:mod:`attend_jax.evaluation`, ``trials`` seeded cases on ``env.test_world`` = env2, target on the
   designated route) and writes ``<table>.json`` (every row: our report and the paper's row),
