@@ -16,7 +16,11 @@ attends the target's true state) what it would command there.  It reports, over 
   fraction of steps where Q(s, a_policy) > Q(s, a_teacher).  Under TD3+BC the actor climbs the critic, so a
   critic that prefers the student's action to the teacher's pulls the student away from the teacher;
 
-in total, on the first step of each episode (the reset states, which are the same for student and teacher),
+With ``driver="teacher"`` the teacher drives instead and the policy is only asked: the gap at the teacher's
+own states is the policy's in-distribution imitation error (for a student trained on demonstrations), and
+the difference to the gap with ``driver="policy"`` is what the student's drift off those states costs.
+
+Everything is reported in total, on the first step of each episode (the reset states, which are the same for student and teacher),
 per true user state of the target, and per bucket of episode time (``time_edges_s``, seconds since the
 reset).  A step counts if the episode had not ended before it; the step that ends an episode counts, so the
 steps of a case are its protocol episode length.
@@ -35,6 +39,9 @@ import numpy as np
 from attend_jax.config import Config, ConfigError, load_config
 from attend_jax.evaluation import case_list_version, get_protocol
 from attend_jax.user_state import UserState
+
+#: who drives in :func:`action_gap`
+DRIVERS = ("policy", "teacher")
 
 #: default episode-time buckets [s]: the first second, the next, then 2-5 s, 5-10 s and the rest
 DEFAULT_TIME_EDGES_S = (0.0, 1.0, 2.0, 5.0, 10.0)
@@ -82,14 +89,17 @@ def _group(a: np.ndarray, e: np.ndarray, qa: np.ndarray | None, qe: np.ndarray |
 
 def action_gap(policy: str, cfg: Config, teacher: str = "geometric", trials: int = 64, world: str | None = None,
                max_steps: int | None = None, time_edges_s: Sequence[float] = DEFAULT_TIME_EDGES_S,
-               critic_run: str | Path | None = None) -> dict[str, Any]:
+               critic_run: str | Path | None = None, driver: str = "policy") -> dict[str, Any]:
     """The report of the module docstring for ``policy`` (an exported-policy directory or a baseline name, as
     for :func:`attend_jax.evaluation.evaluate`) on protocol cases 0..trials-1 of ``cfg`` (build it with
-    :func:`attend_jax.evaluation.protocol_config`).  ``teacher``: a ``train.expert`` kind."""
+    :func:`attend_jax.evaluation.protocol_config`).  ``teacher``: a ``train.expert`` kind; ``driver``:
+    ``policy`` or ``teacher``, whose action is executed."""
     from attend_jax.baselines import EXPERT_KINDS
 
     if teacher not in EXPERT_KINDS:
         raise ConfigError(f"teacher: unknown {teacher!r} ({' | '.join(EXPERT_KINDS)})")
+    if driver not in DRIVERS:
+        raise ConfigError(f"driver: unknown {driver!r} ({' | '.join(DRIVERS)})")
     if trials < 1:
         raise ConfigError(f"trials: must be >= 1, got {trials}")
     edges = np.asarray(time_edges_s, np.float64)
@@ -108,7 +118,7 @@ def action_gap(policy: str, cfg: Config, teacher: str = "geometric", trials: int
         e = expert(states)
         qa, qe = (critic(obs, a), critic(obs, e)) if critic is not None else (jnp.zeros(()), jnp.zeros(()))
         k = jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, t + 1)
-        nobs, new, _, term, trunc, _, _ = core(k, states, a, params)
+        nobs, new, _, term, trunc, _, _ = core(k, states, e if driver == "teacher" else a, params)
         return nobs, new, a, e, qa, qe, term | trunc, states.t, states.target.user_state
 
     rec: dict[str, list[np.ndarray]] = {k: [] for k in ("a", "e", "qa", "qe", "t", "us", "first")}
@@ -137,7 +147,7 @@ def action_gap(policy: str, cfg: Config, teacher: str = "geometric", trials: int
     by_time = [{"from_s": float(lo), "to_s": None if np.isinf(h) else float(h),
                 **_group(a, e, qa, qe, (t_s >= lo - 1e-6) & (t_s < h - 1e-6))} for lo, h in zip(edges, hi, strict=True)]
     return {
-        "policy": policy, "teacher": teacher, "critic_run": None if critic_run is None else str(critic_run),
+        "policy": policy, "teacher": teacher, "driver": driver, "critic_run": None if critic_run is None else str(critic_run),
         "scenario": cfg.env.user_state, "world": env.world.name,
         "case_list_version": case_list_version(cfg, proto.world_path, trials),
         "trials": trials, "unfinished": int((~done).sum()),

@@ -3,6 +3,7 @@ attend_jax/diagnostics.py).
 
     python scripts/action_gap.py --policy policies/time_to_train/sit --teacher geometric --trials 64 --json
     python scripts/action_gap.py --policy runs/tt_sit --critic runs/tt_sit --world configs/worlds/env1.yaml
+    python scripts/action_gap.py --policy runs/tt_sit --driver teacher     # the in-distribution error
 
 The cases are the evaluation protocol's (case i = seed i; the config is built as for scripts/evaluate.py:
 ``--config``, else configs/<policy's user state>.yaml, with ``--scenario`` and ``--set`` on top).  ``--critic
@@ -35,6 +36,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--policy", required=True, help="exported-policy dir, or a baseline name (geometric, dwa, ...)")
     ap.add_argument("--teacher", default="geometric", help="geometric | dwa | dwa_goal (a train.expert kind)")
+    ap.add_argument("--driver", default="policy", help="policy | teacher: whose action is executed")
     ap.add_argument("--critic", default=None, metavar="RUN", help="training run dir whose critic scores both actions")
     ap.add_argument("--world", default=None, help="world file (default: the config's env.test_world)")
     ap.add_argument("--trials", type=int, default=64)
@@ -57,12 +59,13 @@ def main() -> None:
             raise ConfigError(f"--time-edges: expected comma-separated seconds, got {args.time_edges!r}") from None
         cfg = protocol_config(args.policy, args.config, args.scenario, tuple(args.set))
         rep = action_gap(args.policy, cfg, args.teacher, args.trials, args.world, args.max_steps, edges,
-                         args.critic)
+                         args.critic, args.driver)
         if args.json:
             print(json.dumps(rep, indent=2))
             return
         print(f"case list: {rep['case_list_version']}  ({rep['trials']} cases, mean episode "
-              f"{rep['mean_episode_s']:.1f} s; policy {rep['policy']}, teacher {rep['teacher']})")
+              f"{rep['mean_episode_s']:.1f} s; policy {rep['policy']}, teacher {rep['teacher']}, "
+              f"{rep['driver']} drives)")
         q = "  Q(pol.)  Q(tea.) pol>tea" if rep["critic_run"] else ""
         print(f"{'steps':<14} {'n':>7} {'|dv|':>6} {'|dw|':>6} {'sq':>6}  {'pol v':>6} {'pol w':>6}  "
               f"{'tea v':>6} {'tea w':>6}{q}")

@@ -64,11 +64,24 @@ def test_other_teacher_sees_the_same_episodes_and_is_scored_at_the_reset_states(
     np.testing.assert_allclose(rep["first_step"]["gap_abs"], np.abs(np.asarray(a - e)).mean(0), atol=1e-6)
 
 
+def test_teacher_driver_runs_the_teachers_episodes(walk_cfg, self_gap):
+    # the DWA drives and the geometric attendant is only asked: the episodes are the DWA's, not the geometric's
+    rep = action_gap("geometric", walk_cfg, "dwa", trials=4, max_steps=STEPS, driver="teacher")
+    proto = get_protocol("dwa", walk_cfg, None, STEPS)
+    lengths = np.asarray(proto.run(*proto.reset(jnp.arange(4, dtype=jnp.int32)))["length"])
+    assert rep["driver"] == "teacher" and rep["all"]["steps"] == int(lengths.sum())
+    # the reset states do not depend on the driver; the later states do
+    assert rep["first_step"]["policy_mean"] == pytest.approx(self_gap["first_step"]["policy_mean"], abs=1e-6)
+    assert rep["all"]["policy_mean"] != pytest.approx(self_gap["all"]["policy_mean"], abs=1e-3)
+
+
 def test_bad_input_is_a_config_error(walk_cfg):
     with pytest.raises(ConfigError, match="teacher: unknown 'oracle'"):
         action_gap("geometric", walk_cfg, "oracle", trials=2)
     with pytest.raises(ConfigError, match="time_edges_s: must start at 0"):
         action_gap("geometric", walk_cfg, "dwa", trials=2, time_edges_s=(1.0, 2.0))
+    with pytest.raises(ConfigError, match="driver: unknown 'robot'"):
+        action_gap("geometric", walk_cfg, "dwa", trials=2, driver="robot")
     with pytest.raises(ConfigError, match="trials: must be >= 1"):
         action_gap("geometric", walk_cfg, "dwa", trials=0)
 
