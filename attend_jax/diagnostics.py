@@ -49,21 +49,14 @@ DEFAULT_TIME_EDGES_S = (0.0, 1.0, 2.0, 5.0, 10.0)
 
 def _critic_fn(critic_run: str | Path, env: Any) -> Any:
     """``q(obs (B, ...), action (B, 2)) -> (B,)``: the first critic of the newest checkpoint of ``critic_run``."""
-    from attend_jax.agents.ddpg.train import TrainError, load_checkpoint, make_learner
+    from attend_jax.agents.ddpg.train import load_checkpoint, make_learner
 
     run = Path(critic_run)
     if not (run / "config.yaml").is_file():
         raise FileNotFoundError(f"{run}: no config.yaml here (critic_run must be a training run directory)")
     rcfg = load_config(run / "config.yaml")
     learner = make_learner(rcfg, env)
-    try:
-        ts = load_checkpoint(rcfg, run)
-    except ValueError as e:  # orbax: a checkpoint written by an older state layout
-        if isinstance(e, TrainError):
-            raise
-        raise TrainError(f"{run}/checkpoints: cannot be restored with this version ({str(e).splitlines()[0][:120]})"
-                         ) from None
-    cp = ts.nets.critic
+    cp = load_checkpoint(rcfg, run).nets.critic
     if rcfg.train.twin_critics:
         cp = jax.tree.map(lambda x: x[0], cp)
     return lambda obs, act: learner.critic.apply(cp, obs, act)

@@ -127,6 +127,13 @@ def test_nan_guard_stops_and_keeps_last_good_checkpoint(tmp_path):
         tr.train(cfg, tmp_path / "run", env_factory=factory, progress=False)
     ts = tr.load_checkpoint(cfg, tmp_path / "run", factory)
     assert bool(tr.params_finite(ts.nets))
+    # a checkpoint whose tree differs from the state this config builds (here: one critic, not twin) is a
+    # one-line TrainError, not orbax's structure dump
+    single = _cfg("train.total_env_steps=400", "train.learning_starts=200", "train.checkpoint_every_chunks=2",
+                  *[x for x in EXT if x != "train.twin_critics=true"], "train.twin_critics=false")
+    with pytest.raises(tr.TrainError, match="does not fit this version's training state") as err:
+        tr.load_checkpoint(single, tmp_path / "run", factory)
+    assert "\n" not in str(err.value)
 
 
 def test_init_actor_loads_exported_weights(tmp_path):

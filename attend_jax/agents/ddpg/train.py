@@ -444,7 +444,7 @@ def train(
     mgr = _checkpoint_manager(ckpt_dir, tc.keep_checkpoints)
     if resume:
         abstract = jax.eval_shape(init, jax.random.PRNGKey(tc.seed), env_params, hparams)
-        ts = mgr.restore(mgr.latest_step(), args=ocp.args.StandardRestore(abstract))
+        ts = _restore(mgr, mgr.latest_step(), abstract, ckpt_dir)
     else:
         ts = init(jax.random.PRNGKey(tc.seed), env_params, hparams)
         if tc.init_actor:
@@ -583,7 +583,6 @@ def load_checkpoint(
     cfg: Any, out_dir: str | Path, env_factory: Callable | None = None, step: int | None = None
 ) -> TrainState:
     """Restore the TrainState saved at ``step`` (default: the newest) in ``out_dir/checkpoints``."""
-    import orbax.checkpoint as ocp
 
     ckpt_dir = Path(out_dir) / "checkpoints"
     if not ckpt_dir.is_dir():
@@ -600,9 +599,22 @@ def load_checkpoint(
     step = mgr.latest_step() if step is None else step
     if step is None:
         raise TrainError(f"no checkpoint in {ckpt_dir}")
-    ts = mgr.restore(step, args=ocp.args.StandardRestore(abstract))
+    ts = _restore(mgr, step, abstract, ckpt_dir)
     mgr.close()
     return ts
+
+
+def _restore(mgr: Any, step: int, abstract: Any, ckpt_dir: Path) -> TrainState:
+    """``mgr.restore`` into ``abstract``; a checkpoint whose tree differs from this version's TrainState (one
+    written before a state or params field was added) is a one-line TrainError naming the first difference."""
+    import orbax.checkpoint as ocp
+
+    try:
+        return mgr.restore(step, args=ocp.args.StandardRestore(abstract))
+    except ValueError as e:
+        first = str(e).split(". Expected")[0].splitlines()[0]
+        raise TrainError(f"{ckpt_dir}/{step}: does not fit this version's training state ({first[:200]}); "
+                         "resume or inspect it with the version that wrote it") from None
 
 
 def _window_record(w: dict[str, float], env_steps: int, updates: int, sps: float) -> dict[str, Any]:
