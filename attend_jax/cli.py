@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 
 def expected_errors() -> tuple[type[BaseException], ...]:
@@ -31,6 +32,17 @@ def run_cli(fn: Callable[[], None]) -> None:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         sys.exit(130)
+
+
+def add_protocol_args(ap: Any, trials: int) -> None:
+    """The protocol-case flags that scripts/evaluate.py and scripts/action_gap.py share: ``--world``,
+    ``--trials`` (default ``trials``), ``--config``, ``--scenario``, ``--set`` and ``--max-steps``."""
+    ap.add_argument("--world", default=None, help="world file (default: the config's env.test_world)")
+    ap.add_argument("--trials", type=int, default=trials)
+    ap.add_argument("--config", default=None)
+    ap.add_argument("--scenario", default=None, choices=["walk", "stand", "sit", "talk", "combined"])
+    ap.add_argument("--set", action="append", default=[], metavar="section.key=value")
+    ap.add_argument("--max-steps", type=int, default=None, help="cut episodes short (tests; default: time limit)")
 
 
 def labelled_files(items: list[str], flag: str, need: str | None = None) -> dict[str, Path]:

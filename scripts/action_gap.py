@@ -19,7 +19,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from attend_jax.cli import run_cli  # noqa: E402
+from attend_jax.cli import add_protocol_args, run_cli  # noqa: E402
 
 
 def _row(name: str, g: dict) -> str:
@@ -38,12 +38,7 @@ def main() -> None:
     ap.add_argument("--teacher", default="geometric", help="geometric | dwa | dwa_goal (a train.expert kind)")
     ap.add_argument("--driver", default="policy", help="policy | teacher: whose action is executed")
     ap.add_argument("--critic", default=None, metavar="RUN", help="training run dir whose critic scores both actions")
-    ap.add_argument("--world", default=None, help="world file (default: the config's env.test_world)")
-    ap.add_argument("--trials", type=int, default=64)
-    ap.add_argument("--config", default=None)
-    ap.add_argument("--scenario", default=None, choices=["walk", "stand", "sit", "talk", "combined"])
-    ap.add_argument("--set", action="append", default=[], metavar="section.key=value")
-    ap.add_argument("--max-steps", type=int, default=None, help="cut episodes short (default: the time limit)")
+    add_protocol_args(ap, trials=64)
     ap.add_argument("--time-edges", default="0,1,2,5,10", help="episode-time bucket edges [s], from 0")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()

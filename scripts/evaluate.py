@@ -22,7 +22,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from attend_jax.cli import run_cli  # noqa: E402
+from attend_jax.cli import add_protocol_args, run_cli  # noqa: E402
 
 
 def _fmt(x: object) -> str:
@@ -32,12 +32,7 @@ def _fmt(x: object) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--policy", default="geometric", help="exported-policy dir, 'geometric', 'geometric_smooth' or 'dwa'")
-    ap.add_argument("--world", default=None, help="world file (default: the config's env.test_world)")
-    ap.add_argument("--trials", type=int, default=500)
-    ap.add_argument("--config", default=None)
-    ap.add_argument("--scenario", default=None, choices=["walk", "stand", "sit", "talk", "combined"])
-    ap.add_argument("--set", action="append", default=[], metavar="section.key=value")
-    ap.add_argument("--max-steps", type=int, default=None, help="cut episodes short (tests; default: time limit)")
+    add_protocol_args(ap, trials=500)
     ap.add_argument("--chunk", type=int, default=50, help="steps per scan chunk between all-done checks")
     ap.add_argument("--backend", default=None, choices=["kinematic", "mjx"],
                     help="physics backend (default: the config's sim.backend); same cases on both")
