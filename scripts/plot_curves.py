@@ -32,7 +32,7 @@ def main() -> None:
     args = ap.parse_args()
 
     def go() -> None:
-        from attend_jax.reproduce import plot_curves, read_curves, time_to_success
+        from attend_jax.curves import plot_curves, read_curves, time_to_success
 
         curves = {label: read_curves(p) for label, p in labelled_files(args.run, "--run", "log.jsonl").items()}
         plot_curves(curves, args.out, args.title)

@@ -12,6 +12,7 @@ import yaml
 
 from attend_jax import reproduce as rp
 from attend_jax.config import ConfigError, load_config, save_config
+from attend_jax.curves import read_curves
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT.parent / "shared" / "paper" / "000_0baab16ac892fc72.txt"
@@ -172,7 +173,7 @@ def test_read_curves_reconstructs_wall_time_and_drops_records_replaced_after_a_r
     (tmp_path / "log.jsonl").write_text("\n".join(json.dumps(r) for r in recs) + "\n")
     (tmp_path / "train_summary.json").write_text(json.dumps(
         {"env_steps": 240, "wall_s": 30.0, "eval": {"return": 2.0, "success_rate": 0.75}}))
-    c = rp.read_curves(tmp_path)
+    c = read_curves(tmp_path)
     assert c["env_steps"] == [120.0, 200.0, 240.0]
     assert c["wall_s"] == pytest.approx([22.5, 26.0, 30.0])  # interpolated 20..25 at 120; 25..27 at 200
     assert c["success_rate"] == [0.25, 0.5, 0.75] and c["return"] == [-5.0, -1.0, 2.0]
