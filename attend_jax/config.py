@@ -209,8 +209,9 @@ class DWAConfig:
     settings, not the env's: they do not enter the evaluation case list.  The defaults were chosen from a
     handful of variants on 200 env2 cases (random routes; acc_w 1.5, horizon 20, w_pos 3, a 0.8 m side offset
     and a 0.6 s lead were each no better), then the prediction switches on the protocol's first 200 cases
-    (docs/RESULTS.md, "Session 3").  ``plan_aware = false, model_predict = false`` is the session-2 teacher
-    (everybody at constant velocity)."""
+    (docs/RESULTS.md, "Session 3"), and the walking spot again in session 5 (see ``walk_behind_m``; the
+    session-3/4 teacher is ``walk_behind_m = 0.2, walk_side_m = 0.85``).  ``plan_aware = false,
+    model_predict = false`` is the session-2 teacher (everybody at constant velocity)."""
 
     n_v: int = 7  # static: goal forward speeds, v_min .. v_max
     n_w: int = 9  # static: goal turn rates, -w_max .. w_max
@@ -226,10 +227,14 @@ class DWAConfig:
     w_collide: float = 1000.0  # cost of a predicted overlap (per step, time-discounted)
     w_visible: float = 20.0  # cost per step of the target outside the window
     w_acc: float = 0.3  # weight of the reward's acceleration terms (1)-(2)
-    walk_behind_m: float = 0.2  # m, the walking spot lies this far behind the target (prior lobe: 0.2)
-    # m, and this far to its side.  The prior's lobe is at 0.7 m, a disc clearance of only 0.15 m; the
-    # social force can shove the target that far sideways within one period, so the teacher keeps 0.30 m
-    walk_side_m: float = 0.85
+    # m, the walking spot lies this far behind the target, and walk_side_m to its side (the prior's lobe is at
+    # (0.2, 0.7)).  Session 5 chose (0.6, 0.4) from five spots on 200 cases of the TRAINING world's designated
+    # route (goal - 2 x collision; the session-3/4 spot (0.2, 0.85) was the worst of them), and it held on
+    # the 500 test cases: 381 / 24 / 91 goal / collision / lost against 349 / 32 / 120 (docs/RESULTS.md,
+    # "Session 5").  Behind the target's shoulder the robot stays out of the way when the target swerves
+    # or turns towards its side, and nearer the window's centre
+    walk_behind_m: float = 0.6
+    walk_side_m: float = 0.4  # m
     lead_s: float = 0.3  # s, the walking spot leads the target by this much of its velocity
     moving_mps: float = 0.3  # m/s, above this target speed its frame follows its velocity, else its body yaw
     # static: predict the target along its plan (the next waypoints, up to its next dwell, at

@@ -16,7 +16,8 @@ def read_curves(run_dir: str | Path) -> dict[str, list[float]]:
     """In-training evaluation curve of a run: ``env_steps``, ``wall_s`` (reconstructed, see the module
     docstring), ``success_rate`` and ``return`` per evaluation in ``log.jsonl``, plus the run's final
     evaluation from ``train_summary.json`` when the log does not hold one at the last step.  Records
-    written again after a resume replace the earlier ones from the same steps on."""
+    written again after a resume replace the earlier ones from the same steps on.  A record that carries
+    its own ``wall_s`` (a DAgger iteration) keeps it."""
     run = Path(run_dir)
     windows: list[dict] = []
     evals: list[dict] = []
@@ -50,7 +51,8 @@ def read_curves(run_dir: str | Path) -> dict[str, list[float]]:
     out: dict[str, list[float]] = {"env_steps": [], "wall_s": [], "success_rate": [], "return": []}
     for rec in evals:
         out["env_steps"].append(float(rec["env_steps"]))
-        out["wall_s"].append(wall_at(rec["env_steps"]))
+        # a DAgger log (attend_jax.agents.dagger) writes its wall time into each evaluation record
+        out["wall_s"].append(float(rec["wall_s"]) if "wall_s" in rec else wall_at(rec["env_steps"]))
         out["success_rate"].append(float(rec["eval/success_rate"]))
         out["return"].append(float(rec["eval/return"]))
     sp = run / "train_summary.json"

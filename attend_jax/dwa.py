@@ -19,9 +19,9 @@ spot is blocked by a wall or a static disc, the other side is taken, else the sp
 towards the end):
 
 - **position**: squared distance of the predicted robot to the predicted preferred spot of the user state
-  (walking / standing: beside the target, (-0.2, +-0.85) m in its frame of motion, on the side the robot
-  is nearer to: a little wider than the prior's lobes at +-0.7 m, see ``walk_side_m``; sitting: 1.3 m at
-  +-45 deg in front; talking: 1.0 m at +-90 deg);
+  (walking / standing: behind the target's shoulder, (-0.6, +-0.4) m in its frame of motion, on the side
+  the robot is nearer to, see ``walk_behind_m`` / ``walk_side_m``; sitting: 1.3 m at +-45 deg in front;
+  talking: 1.0 m at +-90 deg);
 - **heading**: walking / standing, |wrapped(robot yaw - target yaw)|; sitting / talking, the bearing of
   the target from the robot (eqs. 3-4 in spirit);
 - **clearance**: a quadratic barrier when the disc clearance to a person (the target included, with its

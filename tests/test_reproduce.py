@@ -12,7 +12,7 @@ import yaml
 
 from attend_jax import reproduce as rp
 from attend_jax.config import ConfigError, load_config, save_config
-from attend_jax.curves import read_curves
+from attend_jax.curves import read_curves, time_to_success
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT.parent / "shared" / "paper" / "000_0baab16ac892fc72.txt"
@@ -177,6 +177,16 @@ def test_read_curves_reconstructs_wall_time_and_drops_records_replaced_after_a_r
     assert c["env_steps"] == [120.0, 200.0, 240.0]
     assert c["wall_s"] == pytest.approx([22.5, 26.0, 30.0])  # interpolated 20..25 at 120; 25..27 at 200
     assert c["success_rate"] == [0.25, 0.5, 0.75] and c["return"] == [-5.0, -1.0, 2.0]
+
+
+def test_read_curves_takes_a_dagger_logs_own_wall_time(tmp_path):
+    recs = [{"iteration": i, "env_steps": 100 * (i + 1), "wall_s": 7.0 * (i + 1), "bc_loss": 0.1,
+             "eval/return": -float(i), "eval/success_rate": 0.1 * i} for i in range(3)]
+    (tmp_path / "log.jsonl").write_text("\n".join(json.dumps(r) for r in recs) + "\n")
+    c = read_curves(tmp_path)
+    assert c["env_steps"] == [100.0, 200.0, 300.0] and c["wall_s"] == [7.0, 14.0, 21.0]
+    assert c["success_rate"] == pytest.approx([0.0, 0.1, 0.2])
+    assert time_to_success(c, 0.15) == 21.0 and time_to_success(c, 0.5) is None
 
 
 def _fake_report(**kw) -> dict:
