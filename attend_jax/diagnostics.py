@@ -22,7 +22,8 @@ the difference to the gap with ``driver="policy"`` is what the student's drift o
 
 Everything is reported in total, on the first step of each episode (the reset states, which are the same for student and teacher),
 per true user state of the target, and per bucket of episode time (``time_edges_s``, seconds since the
-reset).  A step counts if the episode had not ended before it; the step that ends an episode counts, so the
+reset), with the episodes' ``outcomes`` (goal / collision / lost / time limit / unfinished: how the
+driver did).  A step counts if the episode had not ended before it; the step that ends an episode counts, so the
 steps of a case are its protocol episode length.
 """
 
@@ -39,6 +40,9 @@ import numpy as np
 from attend_jax.config import Config, ConfigError, load_config
 from attend_jax.evaluation import case_list_version, get_protocol
 from attend_jax.user_state import UserState
+
+#: how an episode ends, counted in the report's ``outcomes`` (collision and lost may both be set on one step)
+ENDS = ("goal", "collision", "lost", "time_limit")
 
 #: who drives in :func:`action_gap`
 DRIVERS = ("policy", "teacher")
@@ -111,14 +115,19 @@ def action_gap(policy: str, cfg: Config, teacher: str = "geometric", trials: int
         e = expert(states)
         qa, qe = (critic(obs, a), critic(obs, e)) if critic is not None else (jnp.zeros(()), jnp.zeros(()))
         k = jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, t + 1)
-        nobs, new, _, term, trunc, _, _ = core(k, states, e if driver == "teacher" else a, params)
-        return nobs, new, a, e, qa, qe, term | trunc, states.t, states.target.user_state
+        nobs, new, _, term, trunc, info, _ = core(k, states, e if driver == "teacher" else a, params)
+        ends = jnp.stack([info["success"], info["collision"], info["lost"], trunc], -1)
+        return nobs, new, a, e, qa, qe, term | trunc, states.t, states.target.user_state, ends
 
     rec: dict[str, list[np.ndarray]] = {k: [] for k in ("a", "e", "qa", "qe", "t", "us", "first")}
     done = np.zeros(trials, bool)
+    outcomes = dict.fromkeys(ENDS, 0)
     for t in range(proto.max_steps):
-        obs, states, a, e, qa, qe, d, ts, us = step(jnp.int32(t), obs, states)
+        obs, states, a, e, qa, qe, d, ts, us, ends = step(jnp.int32(t), obs, states)
         live = ~done
+        ending = np.asarray(d) & live
+        for name, col in zip(ENDS, np.asarray(ends)[ending].T, strict=True):
+            outcomes[name] += int(col.sum())
         rec["a"].append(np.asarray(a)[live])
         rec["e"].append(np.asarray(e)[live])
         if critic is not None:
@@ -143,7 +152,7 @@ def action_gap(policy: str, cfg: Config, teacher: str = "geometric", trials: int
         "policy": policy, "teacher": teacher, "driver": driver, "critic_run": None if critic_run is None else str(critic_run),
         "scenario": cfg.env.user_state, "world": env.world.name,
         "case_list_version": case_list_version(cfg, proto.world_path, trials),
-        "trials": trials, "unfinished": int((~done).sum()),
+        "trials": trials, "outcomes": {**outcomes, "unfinished": int((~done).sum())},
         "mean_episode_s": float(len(a) * float(cfg.env.dt) / trials),
         "action_scale": [float(cfg.robot.v_max), float(cfg.robot.w_max)],
         "all": _group(a, e, qa, qe, everything), "first_step": _group(a, e, qa, qe, first),

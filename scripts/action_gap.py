@@ -61,6 +61,7 @@ def main() -> None:
         print(f"case list: {rep['case_list_version']}  ({rep['trials']} cases, mean episode "
               f"{rep['mean_episode_s']:.1f} s; policy {rep['policy']}, teacher {rep['teacher']}, "
               f"{rep['driver']} drives)")
+        print("outcomes: " + ", ".join(f"{k} {v}" for k, v in rep["outcomes"].items()))
         q = "  Q(pol.)  Q(tea.) pol>tea" if rep["critic_run"] else ""
         print(f"{'steps':<14} {'n':>7} {'|dv|':>6} {'|dw|':>6} {'sq':>6}  {'pol v':>6} {'pol w':>6}  "
               f"{'tea v':>6} {'tea w':>6}{q}")

@@ -46,6 +46,11 @@ def test_self_gap_is_zero_and_steps_match_the_protocol(walk_cfg, self_gap):
     assert rep["by_time_s"][0]["steps"] == 4 * min(10, int(lengths.min()))  # the first second, while all live
     assert rep["first_step"]["steps"] == 4
     assert rep["by_time_s"][-1]["to_s"] is None and rep["case_list_version"].startswith("cases-v2-walk-n4-")
+    # every case either ended one way or was cut at STEPS; the protocol's own counts agree
+    out = rep["outcomes"]
+    pc = proto.report(proto.run(*proto.reset(jnp.arange(4, dtype=jnp.int32))))
+    assert (out["goal"], out["collision"], out["lost"], out["time_limit"], out["unfinished"]) == (
+        pc["goal"], pc["collision"], pc["lost"], pc["time_limit"], pc["unfinished"])
 
 
 def test_other_teacher_sees_the_same_episodes_and_is_scored_at_the_reset_states(walk_cfg, self_gap):
