@@ -37,12 +37,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from attend_jax.agents.ddpg.evaluate import case_step_keys
 from attend_jax.config import Config, ConfigError, load_config
 from attend_jax.evaluation import case_list_version, get_protocol
+from attend_jax.trajectories import ENDS  # how an episode ends (collision and lost may share a step)
 from attend_jax.user_state import UserState
-
-#: how an episode ends, counted in the report's ``outcomes`` (collision and lost may both be set on one step)
-ENDS = ("goal", "collision", "lost", "time_limit")
 
 #: who drives in :func:`action_gap`
 DRIVERS = ("policy", "teacher")
@@ -53,17 +52,21 @@ DEFAULT_TIME_EDGES_S = (0.0, 1.0, 2.0, 5.0, 10.0)
 
 def _critic_fn(critic_run: str | Path, env: Any) -> Any:
     """``q(obs (B, ...), action (B, 2)) -> (B,)``: the first critic of the newest checkpoint of ``critic_run``."""
-    from attend_jax.agents.ddpg.train import load_checkpoint, make_learner
+    from attend_jax.agents.ddpg.networks import Critic, get_spec
+    from attend_jax.agents.ddpg.train import TrainError, load_checkpoint
 
     run = Path(critic_run)
     if not (run / "config.yaml").is_file():
         raise FileNotFoundError(f"{run}: no config.yaml here (critic_run must be a training run directory)")
     rcfg = load_config(run / "config.yaml")
-    learner = make_learner(rcfg, env)
+    try:
+        critic = Critic(get_spec(rcfg.train.network, tuple(env.observation_shape)))
+    except ValueError as e:  # the run's network does not take this observation
+        raise TrainError(f"{run}: {e}") from None
     cp = load_checkpoint(rcfg, run).nets.critic
     if rcfg.train.twin_critics:
         cp = jax.tree.map(lambda x: x[0], cp)
-    return lambda obs, act: learner.critic.apply(cp, obs, act)
+    return lambda obs, act: critic.apply(cp, obs, act)
 
 
 def _group(a: np.ndarray, e: np.ndarray, qa: np.ndarray | None, qe: np.ndarray | None,
@@ -114,8 +117,7 @@ def action_gap(policy: str, cfg: Config, teacher: str = "geometric", trials: int
         a = act(obs, states)
         e = expert(states)
         qa, qe = (critic(obs, a), critic(obs, e)) if critic is not None else (jnp.zeros(()), jnp.zeros(()))
-        k = jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, t + 1)
-        nobs, new, _, term, trunc, info, _ = core(k, states, e if driver == "teacher" else a, params)
+        nobs, new, _, term, trunc, info, _ = core(case_step_keys(keys, t), states, e if driver == "teacher" else a, params)
         ends = jnp.stack([info["success"], info["collision"], info["lost"], trunc], -1)
         return nobs, new, a, e, qa, qe, term | trunc, states.t, states.target.user_state, ends
 

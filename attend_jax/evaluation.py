@@ -56,7 +56,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from attend_jax.agents.ddpg.evaluate import OUTCOMES, episode_step_limit, summarise
+from attend_jax.agents.ddpg.evaluate import OUTCOMES, case_step_keys, episode_step_limit, summarise
 from attend_jax.config import Config, ConfigError, load_config
 from attend_jax.env import AttendEnv, EnvParams, make_env, resolve_path
 from attend_jax.rewards import body_frame_position
@@ -183,7 +183,7 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
     def step(c: dict[str, Any], t: jax.Array) -> tuple[dict[str, Any], None]:
         acc = c["acc"]
         action = policy(c["obs"], c["state"])
-        step_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, t + 1)
+        step_keys = case_step_keys(keys, t)
         obs, new, reward, term, trunc, info, _ = core(step_keys, c["state"], action, env_params)
         live = ~acc["ended"] & (t < max_steps)
         lf, li = live.astype(jnp.float32), live.astype(jnp.int32)

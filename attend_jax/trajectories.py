@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from attend_jax.agents.ddpg.evaluate import case_step_keys
 from attend_jax.config import Config
 from attend_jax.evaluation import get_protocol
 
@@ -36,7 +37,7 @@ def protocol_trajectories(policy: str, cfg: Config, cases: Sequence[int], world:
 
     @jax.jit
     def step(t: jax.Array, obs: jax.Array, states: Any) -> tuple:
-        k = jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, t + 1)
+        k = case_step_keys(keys, t)
         obs, new, _, term, trunc, info, _ = core(k, states, act(obs, states), params)
         flags = jnp.stack([info["success"], info["collision"], info["lost"], trunc], -1)
         return obs, new, term | trunc, flags

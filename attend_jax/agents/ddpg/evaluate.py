@@ -18,6 +18,13 @@ import jax.numpy as jnp
 OUTCOMES = ("success", "collision", "lost", "time_limit")
 
 
+def case_step_keys(keys: jax.Array, t: jax.Array) -> jax.Array:
+    """(K,) keys of step ``t`` for cases with reset keys ``keys`` (K,): ``fold_in(key, t + 1)``, the one rule
+    every protocol replay (this module, :mod:`attend_jax.evaluation`, :mod:`attend_jax.trajectories`,
+    :mod:`attend_jax.diagnostics`) steps a case with, so a case is the same episode in all of them."""
+    return jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, t + 1)
+
+
 def episode_step_limit(env: Any, cfg: Any) -> int:
     """Steps after which an episode has surely ended: ``env.max_episode_steps`` if the env has it, else the
     config's time limit (SPEC: 90 s walk/combined, 45 s otherwise, when ``env.time_limit_s`` is 0) / dt."""
@@ -62,7 +69,7 @@ def rollout_cases(
     def body(carry: tuple, t: jax.Array) -> tuple[tuple, None]:
         obs, state, acc = carry
         action = policy(policy_params, obs)
-        step_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, t + 1)
+        step_keys = case_step_keys(keys, t)
         obs, state, reward, term, trunc, info = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
             step_keys, state, action, env_params
         )
