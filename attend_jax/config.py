@@ -200,6 +200,12 @@ class EvalConfig:
     trials: int = 500  # cases of the evaluation protocol (case i = seed i)
     every_steps: int = 200_000  # env steps between evaluations during training
     train_trials: int = 64  # cases evaluated during training (a prefix of the protocol)
+    # put the walking / standing target on the test world's designated route during in-training evaluation,
+    # as the protocol (scripts/evaluate.py) does, so that its cases 0..train_trials-1 are the protocol's first
+    # cases and the training curves estimate the protocol's success.  false: random routes, as in sessions
+    # 1-5, which on env2 are easier (the DWA teacher: 434 / 500 goals there against 381 / 500 on the
+    # designated route; docs/RESULTS.md, "Session 6")
+    protocol_route: bool = True
 
 
 @dataclass(frozen=True)

@@ -340,3 +340,31 @@ def test_collision_kind_hand_placed():
     mid = 0.5 * (a + b)
     n = np.array([-(b - a)[1], (b - a)[0]]) / np.linalg.norm(b - a)
     assert COLLISION_KINDS[int(kind(at(list(mid + 0.2 * n))))] == "static"
+
+
+
+def test_in_training_eval_is_the_protocol_prefix(tmp_path):
+    """In-training evaluation (the trainers' rollout_cases on ev.eval_config's env) runs the protocol's own first
+    cases with eval.protocol_route on (the default); with it off, the target starts on a random route."""
+    from attend_jax.agents.ddpg import evaluate as ev
+    from attend_jax.env import make_env
+
+    cfg = load_config("configs/walk.yaml", ["obs.kind=lid", "train.network=mlp"])
+    env, ep = make_env(ev.eval_config(cfg), cfg.env.test_world)
+    spec = get_spec("mlp", tuple(env.observation_shape))
+    actor = Actor(spec, env.action_size)
+    params = actor.init(jax.random.PRNGKey(3), jnp.zeros((1, *env.observation_shape), jnp.float32))
+    export_policy(tmp_path, spec, jax.device_get(params), cfg, tuple(env.observation_shape), "lid")
+    ids = jnp.arange(K, dtype=jnp.int32)
+    mine = jax.device_get(ev.rollout_cases(env, ep, actor.apply, params, ids, STEPS))
+    proto = get_protocol(str(tmp_path), protocol_config(str(tmp_path)), world=ENV2, max_steps=STEPS, chunk=20)
+    keys, obs, states = proto.reset(ids)
+    theirs = jax.device_get(proto.run(keys, obs, states))
+    for k in ("length", "success", "collision", "lost", "ended"):
+        np.testing.assert_array_equal(mine[k], theirs[k], err_msg=k)
+    np.testing.assert_allclose(mine["return"], theirs["return"], rtol=1e-4, atol=1e-3)
+    # random routes: other starts for the same case ids
+    off = load_config("configs/walk.yaml", ["obs.kind=lid", "eval.protocol_route=false"])
+    env_off, ep_off = make_env(ev.eval_config(off), off.env.test_world)
+    _, st_off = jax.vmap(env_off.reset, in_axes=(0, None))(jax.vmap(jax.random.key)(ids), ep_off)
+    assert not np.allclose(np.asarray(st_off.people.pos[:, 0]), np.asarray(states.people.pos[:, 0]))

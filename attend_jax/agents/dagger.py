@@ -80,7 +80,7 @@ def train_dagger(cfg: Any, out_dir: str | Path, settings: DaggerSettings = Dagge
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     env, params = make_env(cfg)
-    eval_env, eval_params = make_env(cfg, cfg.env.test_world)
+    eval_env, eval_params = make_env(ev.eval_config(cfg), cfg.env.test_world)
     shape = tuple(env.observation_shape)
     kind = env.obs_kind
     try:

@@ -25,6 +25,15 @@ def case_step_keys(keys: jax.Array, t: jax.Array) -> jax.Array:
     return jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, t + 1)
 
 
+def eval_config(cfg: Any) -> Any:
+    """The config that in-training evaluation builds its test-world env from: ``cfg`` with
+    ``env.designated_route = eval.protocol_route`` (true by default: the protocol's route, so in-training case
+    ``i`` is protocol case ``i``).  Every trainer (DDPG, sweeps, DAgger) evaluates through this."""
+    import dataclasses
+
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, designated_route=cfg.eval.protocol_route))
+
+
 def episode_step_limit(env: Any, cfg: Any) -> int:
     """Steps after which an episode has surely ended: ``env.max_episode_steps`` if the env has it, else the
     config's time limit (SPEC: 90 s walk/combined, 45 s otherwise, when ``env.time_limit_s`` is 0) / dt."""

@@ -115,7 +115,7 @@ def sweep(
     n = len(runs)
     factory = env_factory or _default_factory()
     envs = [factory(c) for c, _ in runs]
-    eval_envs = [factory(c, world=c.env.test_world) for c, _ in runs]
+    eval_envs = [factory(ev.eval_config(c), world=c.env.test_world) for c, _ in runs]
     env, eval_env = envs[0][0], eval_envs[0][0]
     learner = make_learner(cfg, env, n_runs=n)
     env_params = _stack([p for _, p in envs], "env params")

@@ -422,7 +422,7 @@ def train(
     tc = cfg.train
     factory = env_factory or _default_factory()
     env, env_params = factory(cfg)
-    eval_env, eval_params = factory(cfg, world=cfg.env.test_world)
+    eval_env, eval_params = factory(ev.eval_config(cfg), world=cfg.env.test_world)
     learner = make_learner(cfg, env)
     has_ckpt = ckpt_dir.is_dir() and any(p.name.isdigit() for p in ckpt_dir.iterdir())
     if resume and not has_ckpt:
