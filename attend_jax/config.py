@@ -47,6 +47,10 @@ class EnvConfig:
     dt: float = 0.1  # s, control period; one env step
     time_limit_s: float = 0.0  # s; 0 = the spec default (90 s walk/combined, 45 s otherwise). Truncation.
     lost_after_s: float = 1.0  # s the target may stay unobserved before the episode ends as "lost"
+    # m, side of the robot-centred square (aligned with the robot) that part of the target's disc must lie in
+    # to count as observed (SPEC "Episode ends": the local-map window, 2.5 m).  An episode rule, kept apart
+    # from obs.window_m (what the policy sees), so that a policy with a wider map is held to the same lost rule
+    lost_window_m: float = 2.5
     max_people: int = 12  # static: people slots including the target (slot 0) - padded and masked
     crowd_min: int = 4  # fewest other people spawned per episode
     crowd_max: int = 11  # most other people spawned per episode (<= max_people - 1)

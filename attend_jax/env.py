@@ -154,7 +154,7 @@ class AttendEnv:
             w = ph.world
             pred = predict_people(state, ph, self.static, d.horizon_steps + d.lead_steps) if d.model_predict else None
             return dwa_action(state, us, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
-                              w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.window_m, rw.acc_t_thresh,
+                              w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.lost_window_m, rw.acc_t_thresh,
                               rw.acc_r_thresh, p=d, goal_velocity=kind == "dwa_goal", pred=pred)
         from attend_jax.baselines import EXPERT_KINDS
 

@@ -99,7 +99,8 @@ class SimParams:
     walk_on_s: jax.Array  # s
     sit_turn_s: jax.Array  # s
     sit_down_s: jax.Array  # s
-    window_m: jax.Array  # m, local-map side (also used by the "observed" test of the lost event)
+    window_m: jax.Array  # m, local-map side (obs.window_m)
+    lost_window_m: jax.Array  # m, side of the square of the "observed" test of the lost event (env.lost_window_m)
     t_pred_s: jax.Array  # s
     oi_camera_height_m: jax.Array  # m
     oi_vfov_deg: jax.Array  # deg
@@ -111,7 +112,7 @@ class SimParams:
         tl = e.time_limit_s if e.time_limit_s > 0 else DEFAULT_TIME_LIMIT_S[e.user_state]
         return cls(
             dt=f(e.dt), time_limit_s=f(tl), lost_after_s=f(e.lost_after_s), crowd_min=i(e.crowd_min),
-            crowd_max=i(e.crowd_max), obstacle_jitter_m=f(e.obstacle_jitter_m),
+            crowd_max=i(e.crowd_max), obstacle_jitter_m=f(e.obstacle_jitter_m), lost_window_m=f(e.lost_window_m),
             designated_route=jnp.bool_(e.designated_route), robot_start_behind_m=f(e.robot_start_behind_m), robot_start_jitter_m=f(e.robot_start_jitter_m),
             lidar_min_range=f(lid.min_range), lidar_max_range=f(lid.max_range), lidar_noise_std=f(lid.noise_std),
             person_radius=f(p.radius), speed_mean=f(p.speed_mean), speed_std=f(p.speed_std),
@@ -161,6 +162,8 @@ def check_config(cfg: Config) -> None:
         raise ConfigError("robot.v_max/w_max: must be > 0")
     if cfg.obs.window_m <= 0:
         raise ConfigError(f"obs.window_m: must be > 0 m, got {cfg.obs.window_m}")
+    if cfg.env.lost_window_m <= 0:
+        raise ConfigError(f"env.lost_window_m: must be > 0 m, got {cfg.env.lost_window_m}")
     d = cfg.dwa
     for key in ("n_v", "n_w"):
         if getattr(d, key) < 2:

@@ -170,10 +170,10 @@ def robot_collides(pose: jax.Array, ppl: PeopleState, discs: jax.Array, p: Physi
 
 
 def target_in_window(pose: jax.Array, target_pos: jax.Array, sp: SimParams) -> jax.Array:
-    """() bool, part of the target's disc (centre ``target_pos`` (2,) [m]) lies inside the robot's local-map
-    window (the window half of the lost rule)."""
+    """() bool, part of the target's disc (centre ``target_pos`` (2,) [m]) lies inside the robot-centred square
+    of side ``env.lost_window_m`` (the SPEC's local-map window; the window half of the lost rule)."""
     rel = to_body_frame(target_pos, pose)
-    half = 0.5 * sp.window_m + sp.person_radius
+    half = 0.5 * sp.lost_window_m + sp.person_radius
     return (jnp.abs(rel[0]) <= half) & (jnp.abs(rel[1]) <= half)
 
 

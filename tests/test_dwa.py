@@ -141,7 +141,7 @@ def test_every_prediction_mode_gives_a_valid_action(mode: str) -> None:
     ph, rp, rw, w = params.physics, params.physics.robot, params.reward, params.physics.world
     pred = predict_people(st, ph, env.static, d.horizon_steps + d.lead_steps) if mode == "model" else None
     a = dwa_action(st, st.target.user_state, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
-                   w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.window_m, rw.acc_t_thresh, rw.acc_r_thresh,
+                   w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.lost_window_m, rw.acc_t_thresh, rw.acc_r_thresh,
                    p=d, pred=pred)
     assert a.shape == (2,) and bool(jnp.all(jnp.isfinite(a))) and bool(jnp.all(jnp.abs(a) <= 1.0 + 1e-6))
     # the same mode chosen in the config's dwa section reaches the env's expert

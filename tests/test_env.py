@@ -136,6 +136,33 @@ def test_lost_after_one_second_when_target_leaves_view() -> None:
     assert lost_at == 10  # 1.0 s at dt = 0.1 s
 
 
+def test_lost_rule_window_is_env_lost_window_not_the_map_window() -> None:
+    """The lost rule's window is env.lost_window_m; a wider map (obs.window_m) does not relax it."""
+    reset, step = _jitted("walk", "lid")
+    _, base, _ = _env("walk", "lid")
+    assert float(base.physics.sim.lost_window_m) == 2.5
+    _, wide_map, _ = _env("walk", "lid", ("obs.window_m=5.0",))
+    _, wide_rule, _ = _env("walk", "lid", ("env.lost_window_m=6.0",))
+    assert float(wide_map.physics.sim.lost_window_m) == 2.5 and float(wide_rule.physics.sim.lost_window_m) == 6.0
+
+    def lost_within_1s(params) -> bool:
+        obs, st = reset(jax.random.key(5), params)
+        t, yaw = st.people.pos[0], st.people.yaw[0]
+        u = jnp.array([jnp.cos(yaw), jnp.sin(yaw)])
+        # 1.8 m behind the walking target, facing it: outside the 2.5 m window (|x| <= 1.5 m with the disc)
+        st = st.replace(robot=st.robot.replace(pose=jnp.concatenate([t - 1.8 * u, yaw[None]]).astype(jnp.float32)))
+        for i in range(10):
+            obs, st, r, term, trunc, info = step(jax.random.key(i), st, jnp.zeros(2), params)
+            if bool(term):
+                return bool(info["lost"])
+        return False
+
+    assert lost_within_1s(base) and lost_within_1s(wide_map)
+    assert not lost_within_1s(wide_rule)
+    with pytest.raises(ConfigError, match="env.lost_window_m"):
+        _env("walk", "lid", ("env.lost_window_m=0.0",))
+
+
 def test_same_key_same_episode_and_fresh_keys_differ() -> None:
     env, params, _ = _env("walk")
     reset, _ = _jitted("walk", "lid")

@@ -202,7 +202,7 @@ def test_target_in_window_hand_points():
     # window 2.5 m, person radius 0.25 m: part of the disc is inside while |x|, |y| <= 1.5 m in the robot frame
     from attend_jax.sim import target_in_window
 
-    sp = SimpleNamespace(window_m=2.5, person_radius=0.25)
+    sp = SimpleNamespace(window_m=5.0, lost_window_m=2.5, person_radius=0.25)  # the map's window does not count
     pose = jnp.array([1.0, 2.0, math.pi / 2])  # at (1, 2) facing +y: body x = world +y, body y = world -x
     for xy, want in (((1.0, 3.49), True), ((1.0, 3.51), False), ((1.0, 0.51), True), ((1.0, 0.49), False),
                      ((2.49, 2.0), True), ((-0.51, 2.0), False), ((2.4, 3.4), True), ((2.6, 3.4), False)):
