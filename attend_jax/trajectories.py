@@ -106,4 +106,55 @@ def plot_trajectories(world: Any, trajs: Sequence[dict[str, Any]], path: str | P
     return save_figure(fig, path)
 
 
-__all__ = ["ENDS", "plot_trajectories", "protocol_trajectories"]
+def target_motion_before_end(tr: dict[str, Any], recent_s: float = 0.5, earlier_s: tuple[float, float] = (1.5, 2.0)
+                             ) -> dict[str, Any] | None:
+    """How the target moved just before a case ended: ``swing_deg``, the angle between its displacement over
+    the last ``recent_s`` and over the span ``earlier_s`` [s] before the end (0 = straight on, 180 = walking
+    back); ``speed_ratio``, its mean speed over the first span over that of the second; ``end_xy`` [m], where
+    it stood; ``dist_m``, robot to target at the end.  ``None`` when the episode is shorter than
+    ``earlier_s[1]`` or the target hardly moved in the earlier span (its direction is undefined)."""
+    dt, tgt = tr["dt"], tr["target"]
+    k = len(tgt) - 1
+    n_r, n_a, n_b = (round(x / dt) for x in (recent_s, *earlier_s))
+    if k < n_b:
+        return None
+    recent, earlier = tgt[k] - tgt[k - n_r], tgt[k - n_a] - tgt[k - n_b]
+    v_recent, v_earlier = np.linalg.norm(recent) / (n_r * dt), np.linalg.norm(earlier) / ((n_b - n_a) * dt)
+    if v_earlier < 0.1:  # m/s
+        return None
+    if v_recent < 1e-6:
+        swing = 0.0
+    else:
+        cross = earlier[0] * recent[1] - earlier[1] * recent[0]
+        swing = float(np.degrees(abs(np.arctan2(cross, float(np.dot(earlier, recent))))))
+    return {"case": tr["case"], "swing_deg": swing, "speed_ratio": float(v_recent / v_earlier),
+            "end_xy": [float(x) for x in tgt[k]], "dist_m": float(np.linalg.norm(tgt[k] - tr["robot"][k, :2]))}
+
+
+def collision_context(trajs: Sequence[dict[str, Any]], contact_m: float, swing_deg: float = 30.0,
+                      slow_ratio: float = 0.5) -> dict[str, Any]:
+    """Sort the collisions of replayed cases (:func:`protocol_trajectories`) by what the target did before.
+
+    A collision with the robot centre within ``contact_m`` [m] of the target's (robot radius + person radius,
+    plus a little slack) counts as one with the target.  Each such case is ``turned`` when the target's
+    heading swung by more than ``swing_deg`` over the last 2 s (:func:`target_motion_before_end`: a corner,
+    or a walker pushing it aside or back), else ``slowed`` when its speed fell below ``slow_ratio`` of the
+    earlier speed, else ``straight``; ``short`` when the episode was too short to tell."""
+    out: dict[str, Any] = {"collisions": 0, "with_target": 0, "with_others": 0,
+                           "target": {"turned": [], "slowed": [], "straight": [], "short": []}}
+    for tr in trajs:
+        if tr["end"] != "collision":
+            continue
+        out["collisions"] += 1
+        if np.linalg.norm(tr["target"][-1] - tr["robot"][-1, :2]) > contact_m:
+            out["with_others"] += 1
+            continue
+        out["with_target"] += 1
+        m = target_motion_before_end(tr)
+        kind = ("short" if m is None else "turned" if m["swing_deg"] > swing_deg
+                else "slowed" if m["speed_ratio"] < slow_ratio else "straight")
+        out["target"][kind].append(m if m is not None else {"case": tr["case"]})
+    return out
+
+
+__all__ = ["ENDS", "collision_context", "plot_trajectories", "protocol_trajectories", "target_motion_before_end"]

@@ -9,6 +9,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from attend_jax.evaluation import get_protocol, protocol_config
 from attend_jax.trajectories import plot_trajectories, protocol_trajectories
@@ -43,3 +44,42 @@ def test_cli_bad_cases_is_one_line(tmp_path):
     r = subprocess.run([sys.executable, str(ROOT / "scripts/plot_trajectories.py"), "--policy", "geometric",
                         "--cases", "a,b", "--out", str(tmp_path / "x.png")], capture_output=True, text=True)
     assert r.returncode == 2 and "--cases" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def _walk(case: int, end: str, headings_deg: list[float], speeds: list[float], robot_off: float = 0.4) -> dict:
+    """A hand-made replay: the target walks one 0.1 s step per entry at the given heading and speed; the robot
+    ends robot_off metres behind it."""
+    dt = 0.1
+    pos = [np.zeros(2)]
+    for h, v in zip(headings_deg, speeds, strict=True):
+        a = np.radians(h)
+        pos.append(pos[-1] + v * dt * np.array([np.cos(a), np.sin(a)]))
+    tgt = np.array(pos)
+    robot = np.zeros((len(tgt), 3))
+    robot[:, :2] = tgt - np.array([robot_off, 0.0])
+    return {"case": case, "end": end, "dt": dt, "target": tgt, "robot": robot, "steps": len(tgt) - 1}
+
+
+def test_collision_context_hand_made_cases():
+    from attend_jax.trajectories import collision_context, target_motion_before_end
+
+    straight = _walk(0, "collision", [0.0] * 30, [1.0] * 30)
+    turned = _walk(1, "collision", [0.0] * 25 + [90.0] * 5, [1.0] * 30)  # a 90 deg turn in the last 0.5 s
+    slowed = _walk(2, "collision", [0.0] * 30, [1.0] * 25 + [0.2] * 5)
+    far = _walk(3, "collision", [0.0] * 30, [1.0] * 30, robot_off=2.0)  # hit something else
+    short = _walk(4, "collision", [0.0] * 10, [1.0] * 10)
+    goal = _walk(5, "goal", [0.0] * 30, [1.0] * 30)
+    m = target_motion_before_end(turned)
+    assert m["swing_deg"] == pytest.approx(90.0, abs=1e-3) and m["speed_ratio"] == pytest.approx(1.0, rel=1e-4)
+    assert target_motion_before_end(slowed)["speed_ratio"] == pytest.approx(0.2, rel=1e-4)
+    assert target_motion_before_end(short) is None
+    ctx = collision_context([straight, turned, slowed, far, short, goal], contact_m=0.6)
+    assert (ctx["collisions"], ctx["with_target"], ctx["with_others"]) == (5, 4, 1)
+    assert {k: [r["case"] for r in v] for k, v in ctx["target"].items()} == {
+        "turned": [1], "slowed": [2], "straight": [0], "short": [4]}
+
+
+def test_collision_context_script_bad_trials_is_one_line():
+    r = subprocess.run([sys.executable, str(ROOT / "scripts/collision_context.py"), "--policy", "dwa", "--trials", "0"],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2 and "--trials" in r.stderr and len(r.stderr.strip().splitlines()) == 1

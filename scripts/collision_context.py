@@ -1,0 +1,60 @@
+"""What the user did just before the robot ran into them: replayed protocol cases, their collisions sorted.
+
+    python scripts/collision_context.py --policy policies/dagger14 --trials 150 [--json]
+
+Replays cases 0..trials-1 of the protocol (``--policy``, ``--config``, ``--scenario``, ``--world``, ``--set``
+as for ``scripts/evaluate.py``), then counts the collisions with the target by what the target did in the
+2 s before: ``turned`` (its heading swung by more than ``--swing-deg``), ``slowed`` (its speed fell below
+``--slow-ratio`` of the earlier speed), ``straight``.  Method: attend_jax/trajectories.py::collision_context.
+Prints a summary line per class (or JSON with ``--json``).  Bad input prints one line and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from attend_jax.cli import add_protocol_args, run_cli  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--policy", required=True, help="exported-policy dir, 'geometric', 'geometric_smooth' or 'dwa'")
+    add_protocol_args(ap, trials=150)
+    ap.add_argument("--swing-deg", type=float, default=30.0, help="deg, heading swing that counts as a turn")
+    ap.add_argument("--slow-ratio", type=float, default=0.5, help="speed fraction that counts as slowing")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+
+    def go() -> None:
+        from attend_jax.config import ConfigError
+        from attend_jax.evaluation import protocol_config
+        from attend_jax.trajectories import collision_context, protocol_trajectories
+
+        if args.trials < 1:
+            raise ConfigError(f"--trials {args.trials}: expected at least 1")
+        cfg = protocol_config(args.policy, args.config, args.scenario, tuple(args.set))
+        trajs = protocol_trajectories(args.policy, cfg, range(args.trials), args.world, args.max_steps)
+        # contact: the discs touch (robot + person radius), with 5 cm for the last step's travel
+        ctx = collision_context(trajs, cfg.robot.radius + cfg.people.radius + 0.05, args.swing_deg,
+                                args.slow_ratio)
+        ends = {e: sum(t["end"] == e for t in trajs) for e in ("goal", "collision", "lost", "time_limit")}
+        report = {"policy": args.policy, "trials": args.trials, "ends": ends, **ctx}
+        if args.json:
+            print(json.dumps(report))
+            return
+        print(f"{args.policy}: {ends}; collisions {ctx['collisions']}: {ctx['with_target']} with the target, "
+              f"{ctx['with_others']} with others or obstacles")
+        for kind, rows in ctx["target"].items():
+            where = ", ".join(f"{r['case']}@({r['end_xy'][0]:.1f},{r['end_xy'][1]:.1f})" for r in rows if "end_xy" in r)
+            print(f"  target {kind}: {len(rows)}  {where}")
+
+    run_cli(go)
+
+
+if __name__ == "__main__":
+    main()
