@@ -219,13 +219,16 @@ class DWAConfig:
     settings, not the env's: they do not enter the evaluation case list.  The defaults were chosen from a
     handful of variants on 200 env2 cases (random routes; acc_w 1.5, horizon 20, w_pos 3, a 0.8 m side offset
     and a 0.6 s lead were each no better), then the prediction switches on the protocol's first 200 cases
-    (docs/RESULTS.md, "Session 3"), and the walking spot again in session 5 (see ``walk_behind_m``; the
-    session-3/4 teacher is ``walk_behind_m = 0.2, walk_side_m = 0.85``).  ``plan_aware = false,
+    (docs/RESULTS.md, "Session 3"), and the walking spot again in sessions 5 and 6 (see ``walk_behind_m``; the
+    session-3/4 teacher is ``walk_behind_m = 0.2, walk_side_m = 0.85``, the session-5 one ``0.6, 0.4``).  ``plan_aware = false,
     model_predict = false`` is the session-2 teacher (everybody at constant velocity)."""
 
     n_v: int = 7  # static: goal forward speeds, v_min .. v_max
     n_w: int = 9  # static: goal turn rates, -w_max .. w_max
-    horizon_steps: int = 12  # static: periods a candidate is held (x env.dt)
+    # static: periods a candidate is held (x env.dt).  20 (2 s) makes a better baseline (429 / 9 / 54 on the 500
+    # walking cases, against 385 / 23 / 88; chosen on the training world's route) but a worse teacher: its
+    # DAgger student reached 263 goals against 362 (docs/RESULTS.md, "Session 6"), so the default stays 12
+    horizon_steps: int = 12
     acc_v: float = 1.5  # m/s^2, acceleration with which a candidate approaches its goal speed
     acc_w: float = 3.0  # rad/s^2, the same for the turn rate
     v_min: float = -0.3  # m/s, slowest (backwards) command allowed
@@ -239,12 +242,16 @@ class DWAConfig:
     w_acc: float = 0.3  # weight of the reward's acceleration terms (1)-(2)
     # m, the walking spot lies this far behind the target, and walk_side_m to its side (the prior's lobe is at
     # (0.2, 0.7)).  Session 5 chose (0.6, 0.4) from five spots on 200 cases of the TRAINING world's designated
-    # route (goal - 2 x collision; the session-3/4 spot (0.2, 0.85) was the worst of them), and it held on
-    # the 500 test cases: 381 / 24 / 91 goal / collision / lost against 349 / 32 / 120 (docs/RESULTS.md,
-    # "Session 5").  Behind the target's shoulder the robot stays out of the way when the target swerves
-    # or turns towards its side, and nearer the window's centre
-    walk_behind_m: float = 0.6
-    walk_side_m: float = 0.4  # m
+    # route (the session-3/4 spot (0.2, 0.85) was the worst of them): 381 / 24 / 91 goal / collision / lost
+    # on the 500 test cases.  Session 6 moved it straight behind, (0.9, 0): the teacher scores the same there
+    # (385 / 23 / 88), but its DAgger students reach 362 and 353 goals (two seeds) against 239 and 278, and
+    # on the training world's route 95 against 65 of 200 (docs/RESULTS.md, "Session 6").  A student sees one
+    # frame of the people and not the crowd model the teacher predicts with, and from straight behind it
+    # has room when the user is pushed back or turns.  The session-5 teacher: walk_behind_m=0.6,
+    # walk_side_m=0.4; the session-3/4 one: 0.2, 0.85.  The paper's companion position (beside the user) is
+    # the reward's prior, which the robot now meets less often (in the lobes 7 % of the time against 23 %)
+    walk_behind_m: float = 0.9
+    walk_side_m: float = 0.0  # m
     lead_s: float = 0.3  # s, the walking spot leads the target by this much of its velocity
     moving_mps: float = 0.3  # m/s, above this target speed its frame follows its velocity, else its body yaw
     # static: predict the target along its plan (the next waypoints, up to its next dwell, at

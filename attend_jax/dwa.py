@@ -19,8 +19,8 @@ spot is blocked by a wall or a static disc, the other side is taken, else the sp
 towards the end):
 
 - **position**: squared distance of the predicted robot to the predicted preferred spot of the user state
-  (walking / standing: behind the target's shoulder, (-0.6, +-0.4) m in its frame of motion, on the side
-  the robot is nearer to, see ``walk_behind_m`` / ``walk_side_m``; sitting: 1.3 m at +-45 deg in front;
+  (walking / standing: straight behind the target, (-0.9, 0) m in its frame of motion, or with a side
+  offset on the side the robot is nearer to, see ``walk_behind_m`` / ``walk_side_m``; sitting: 1.3 m at +-45 deg in front;
   talking: 1.0 m at +-90 deg);
 - **heading**: walking / standing, |wrapped(robot yaw - target yaw)|; sitting / talking, the bearing of
   the target from the robot (eqs. 3-4 in spirit);
