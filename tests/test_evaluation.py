@@ -343,6 +343,26 @@ def test_collision_kind_hand_placed():
 
 
 
+def test_in_training_eval_resets_the_protocol_cases():
+    """The trainers' evaluation env (ev.eval_config) resets case i as the protocol does with eval.protocol_route
+    on (the default); with it off, the target starts on a random route.  The whole-episode check is the slow
+    test below."""
+    from attend_jax.agents.ddpg import evaluate as ev
+    from attend_jax.env import make_env
+
+    ids = jnp.arange(K, dtype=jnp.int32)
+    _, _, states = get_protocol("geometric", protocol_config("geometric"), world=ENV2, max_steps=STEPS).reset(ids)
+    for route, same in (("true", True), ("false", False)):
+        cfg = load_config("configs/walk.yaml", ["obs.kind=lid", f"eval.protocol_route={route}"])
+        assert ev.eval_config(cfg).env.designated_route is same
+        env, ep = make_env(ev.eval_config(cfg), cfg.env.test_world)
+        _, st = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(jax.vmap(jax.random.key)(ids), ep)
+        assert np.allclose(np.asarray(st.people.pos[:, 0]), np.asarray(states.people.pos[:, 0])) is same
+        if same:
+            np.testing.assert_allclose(np.asarray(st.robot.pose), np.asarray(states.robot.pose))
+
+
+@pytest.mark.slow
 def test_in_training_eval_is_the_protocol_prefix(tmp_path):
     """In-training evaluation (the trainers' rollout_cases on ev.eval_config's env) runs the protocol's own first
     cases with eval.protocol_route on (the default); with it off, the target starts on a random route."""
