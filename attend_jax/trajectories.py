@@ -18,7 +18,8 @@ import numpy as np
 
 from attend_jax.agents.ddpg.evaluate import case_step_keys
 from attend_jax.config import Config
-from attend_jax.evaluation import get_protocol
+from attend_jax.evaluation import COLLISION_KINDS, get_protocol
+from attend_jax.sim import collision_kind
 
 #: how an episode ended, in the order :func:`protocol_trajectories` checks the flags
 ENDS = ("goal", "collision", "lost", "time_limit")
@@ -28,7 +29,9 @@ def protocol_trajectories(policy: str, cfg: Config, cases: Sequence[int], world:
                           max_steps: int | None = None) -> list[dict[str, Any]]:
     """Replay protocol ``cases`` for ``policy``.  Returns one dict per case: ``robot`` (T, 3) poses [m, rad],
     ``target`` (T, 2) positions [m], ``others`` (T, P-1, 2) with NaN for inactive slots, ``user_state`` (T,)
-    int, ``end`` (one of :data:`ENDS`, or ``unfinished``), ``steps`` and ``dt`` [s].  Row 0 is the reset state."""
+    int, ``end`` (one of :data:`ENDS`, or ``unfinished``), ``collision_with`` (a name in
+    :data:`attend_jax.evaluation.COLLISION_KINDS` when the case ended in a collision, else ``None``), ``steps``
+    and ``dt`` [s].  Row 0 is the reset state."""
     proto = get_protocol(policy, cfg, world, max_steps)
     env, params, act = proto.env, proto.params, proto.batch_policy
     ids = jnp.asarray(list(cases), jnp.int32)
@@ -40,7 +43,8 @@ def protocol_trajectories(policy: str, cfg: Config, cases: Sequence[int], world:
         k = case_step_keys(keys, t)
         obs, new, _, term, trunc, info, _ = core(k, states, act(obs, states), params)
         flags = jnp.stack([info["success"], info["collision"], info["lost"], trunc], -1)
-        return obs, new, term | trunc, flags
+        kind = jax.vmap(lambda st: collision_kind(st.robot.pose, st.people, st.discs, params.physics))(new)
+        return obs, new, term | trunc, flags, kind
 
     def snap(s: Any) -> tuple:
         others = np.where(np.asarray(s.people.active)[:, 1:, None], np.asarray(s.people.pos[:, 1:]), np.nan)
@@ -51,13 +55,15 @@ def protocol_trajectories(policy: str, cfg: Config, cases: Sequence[int], world:
     done = np.zeros(n, bool)
     length = np.full(n, -1)
     end = ["unfinished"] * n
+    hit: list[str | None] = [None] * n
     for t in range(proto.max_steps):
-        obs, states, d, flags = step(jnp.int32(t), obs, states)
+        obs, states, d, flags, kind = step(jnp.int32(t), obs, states)
         rec.append(snap(states))
-        d, flags = np.asarray(d), np.asarray(flags)
+        d, flags, kind = np.asarray(d), np.asarray(flags), np.asarray(kind)
         for i in np.flatnonzero(d & ~done):
             length[i] = t + 1
             end[i] = next((e for e, f in zip(ENDS, flags[i], strict=True) if f), "unfinished")
+            hit[i] = COLLISION_KINDS[int(kind[i])] if end[i] == "collision" else None
         done |= d
         if done.all():
             break
@@ -67,7 +73,8 @@ def protocol_trajectories(policy: str, cfg: Config, cases: Sequence[int], world:
         out.append({"case": int(cases[i]), "robot": np.stack([r[0][i] for r in rec[:stop]]),
                     "target": np.stack([r[1][i] for r in rec[:stop]]),
                     "others": np.stack([r[2][i] for r in rec[:stop]]),
-                    "user_state": np.array([r[3][i] for r in rec[:stop]]), "end": end[i], "steps": stop - 1,
+                    "user_state": np.array([r[3][i] for r in rec[:stop]]), "end": end[i],
+                    "collision_with": hit[i], "steps": stop - 1,
                     "dt": float(params.physics.sim.dt)})
     return out
 
@@ -131,12 +138,12 @@ def target_motion_before_end(tr: dict[str, Any], recent_s: float = 0.5, earlier_
             "end_xy": [float(x) for x in tgt[k]], "dist_m": float(np.linalg.norm(tgt[k] - tr["robot"][k, :2]))}
 
 
-def collision_context(trajs: Sequence[dict[str, Any]], contact_m: float, swing_deg: float = 30.0,
-                      slow_ratio: float = 0.5) -> dict[str, Any]:
+def collision_context(trajs: Sequence[dict[str, Any]], swing_deg: float = 30.0, slow_ratio: float = 0.5
+                      ) -> dict[str, Any]:
     """Sort the collisions of replayed cases (:func:`protocol_trajectories`) by what the target did before.
 
-    A collision with the robot centre within ``contact_m`` [m] of the target's (robot radius + person radius,
-    plus a little slack) counts as one with the target.  Each such case is ``turned`` when the target's
+    Which collisions were with the target is each case's ``collision_with`` (the protocol's
+    :func:`attend_jax.sim.collision_kind`).  Each such case is ``turned`` when the target's
     heading swung by more than ``swing_deg`` over the last 2 s (:func:`target_motion_before_end`: a corner,
     or a walker pushing it aside or back), else ``slowed`` when its speed fell below ``slow_ratio`` of the
     earlier speed, else ``straight``; ``short`` when the episode was too short to tell."""
@@ -146,7 +153,7 @@ def collision_context(trajs: Sequence[dict[str, Any]], contact_m: float, swing_d
         if tr["end"] != "collision":
             continue
         out["collisions"] += 1
-        if np.linalg.norm(tr["target"][-1] - tr["robot"][-1, :2]) > contact_m:
+        if tr["collision_with"] != "target":
             out["with_others"] += 1
             continue
         out["with_target"] += 1

@@ -33,16 +33,14 @@ def main() -> None:
     def go() -> None:
         from attend_jax.config import ConfigError
         from attend_jax.evaluation import protocol_config
-        from attend_jax.trajectories import collision_context, protocol_trajectories
+        from attend_jax.trajectories import ENDS, collision_context, protocol_trajectories
 
         if args.trials < 1:
             raise ConfigError(f"--trials {args.trials}: expected at least 1")
         cfg = protocol_config(args.policy, args.config, args.scenario, tuple(args.set))
         trajs = protocol_trajectories(args.policy, cfg, range(args.trials), args.world, args.max_steps)
-        # contact: the discs touch (robot + person radius), with 5 cm for the last step's travel
-        ctx = collision_context(trajs, cfg.robot.radius + cfg.people.radius + 0.05, args.swing_deg,
-                                args.slow_ratio)
-        ends = {e: sum(t["end"] == e for t in trajs) for e in ("goal", "collision", "lost", "time_limit")}
+        ctx = collision_context(trajs, args.swing_deg, args.slow_ratio)
+        ends = {e: sum(t["end"] == e for t in trajs) for e in ENDS}
         report = {"policy": args.policy, "trials": args.trials, "ends": ends, **ctx}
         if args.json:
             print(json.dumps(report))

@@ -342,7 +342,6 @@ def test_collision_kind_hand_placed():
     assert COLLISION_KINDS[int(kind(at(list(mid + 0.2 * n))))] == "static"
 
 
-
 def test_in_training_eval_resets_the_protocol_cases():
     """The trainers' evaluation env (ev.eval_config) resets case i as the protocol does with eval.protocol_route
     on (the default); with it off, the target starts on a random route.  The whole-episode check is the slow

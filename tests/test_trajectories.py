@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from attend_jax.evaluation import get_protocol, protocol_config
+from attend_jax.evaluation import COLLISION_KINDS, get_protocol, protocol_config
 from attend_jax.trajectories import plot_trajectories, protocol_trajectories
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -29,6 +29,7 @@ def test_replayed_cases_end_as_in_the_protocol(tmp_path):
         want = ("goal" if pc["success"][i] else "collision" if pc["collision"][i] else "lost" if pc["lost"][i]
                 else "time_limit" if pc["time_limit"][i] else "unfinished")
         assert tr["end"] == want, (tr["case"], tr["end"], want)
+        assert tr["collision_with"] == (COLLISION_KINDS[int(pc["collision_with"][i])] if want == "collision" else None)
         if want != "unfinished":
             assert tr["steps"] == int(pc["length"][i])
         assert tr["robot"].shape == (tr["steps"] + 1, 3) and tr["target"].shape == (tr["steps"] + 1, 2)
@@ -46,9 +47,9 @@ def test_cli_bad_cases_is_one_line(tmp_path):
     assert r.returncode == 2 and "--cases" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
-def _walk(case: int, end: str, headings_deg: list[float], speeds: list[float], robot_off: float = 0.4) -> dict:
-    """A hand-made replay: the target walks one 0.1 s step per entry at the given heading and speed; the robot
-    ends robot_off metres behind it."""
+def _walk(case: int, end: str, headings_deg: list[float], speeds: list[float], hit: str | None = "target") -> dict:
+    """A hand-made replay: the target walks one 0.1 s step per entry at the given heading and speed, the robot
+    0.4 m behind it; a collision was with ``hit``."""
     dt = 0.1
     pos = [np.zeros(2)]
     for h, v in zip(headings_deg, speeds, strict=True):
@@ -56,8 +57,9 @@ def _walk(case: int, end: str, headings_deg: list[float], speeds: list[float], r
         pos.append(pos[-1] + v * dt * np.array([np.cos(a), np.sin(a)]))
     tgt = np.array(pos)
     robot = np.zeros((len(tgt), 3))
-    robot[:, :2] = tgt - np.array([robot_off, 0.0])
-    return {"case": case, "end": end, "dt": dt, "target": tgt, "robot": robot, "steps": len(tgt) - 1}
+    robot[:, :2] = tgt - np.array([0.4, 0.0])
+    return {"case": case, "end": end, "collision_with": hit if end == "collision" else None, "dt": dt,
+            "target": tgt, "robot": robot, "steps": len(tgt) - 1}
 
 
 def test_collision_context_hand_made_cases():
@@ -66,14 +68,14 @@ def test_collision_context_hand_made_cases():
     straight = _walk(0, "collision", [0.0] * 30, [1.0] * 30)
     turned = _walk(1, "collision", [0.0] * 25 + [90.0] * 5, [1.0] * 30)  # a 90 deg turn in the last 0.5 s
     slowed = _walk(2, "collision", [0.0] * 30, [1.0] * 25 + [0.2] * 5)
-    far = _walk(3, "collision", [0.0] * 30, [1.0] * 30, robot_off=2.0)  # hit something else
+    other = _walk(3, "collision", [0.0] * 30, [1.0] * 30, hit="other")  # hit another person
     short = _walk(4, "collision", [0.0] * 10, [1.0] * 10)
     goal = _walk(5, "goal", [0.0] * 30, [1.0] * 30)
     m = target_motion_before_end(turned)
     assert m["swing_deg"] == pytest.approx(90.0, abs=1e-3) and m["speed_ratio"] == pytest.approx(1.0, rel=1e-4)
     assert target_motion_before_end(slowed)["speed_ratio"] == pytest.approx(0.2, rel=1e-4)
     assert target_motion_before_end(short) is None
-    ctx = collision_context([straight, turned, slowed, far, short, goal], contact_m=0.6)
+    ctx = collision_context([straight, turned, slowed, other, short, goal])
     assert (ctx["collisions"], ctx["with_target"], ctx["with_others"]) == (5, 4, 1)
     assert {k: [r["case"] for r in v] for k, v in ctx["target"].items()} == {
         "turned": [1], "slowed": [2], "straight": [0], "short": [4]}
