@@ -264,6 +264,11 @@ class DWAConfig:
     # command) instead of the plan / constant-velocity guesses above.  The most privileged teacher: it sees
     # a walker's push on the target coming
     model_predict: bool = True
+    # static (with model_predict false): predict the people with the social force from their current
+    # positions and velocities only (attend_jax.dwa.predict_people_tracks: everybody heads on at their
+    # current velocity and avoids the others, the walls and the robot; no goals, plans or scenario), the
+    # prediction a robot could make from its tracks and a map.  Overrides plan_aware
+    sf_predict: bool = False
     lead_steps: int = 3  # static: periods, lead_s for model_predict
     # static (with plan_aware): where the side spot is blocked by a wall or a static disc (a robot disc
     # there would keep less than spot_clear_m), take the other side, else fall in behind_m behind the target

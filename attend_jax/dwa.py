@@ -12,7 +12,10 @@ window* around the current command.  It returns the cheapest candidate's first c
 People prediction (the ``dwa`` config section, :class:`attend_jax.config.DWAConfig`): by default
 (``model_predict``) the people are predicted by rolling the simulator's own crowd model forward
 (:func:`predict_people`: the social force and the target's scenario machine, :func:`attend_jax.sim.people_step`,
-with the robot driving on at its current command), so a walker's push on the target is seen coming; with ``plan_aware`` only, the target walks its plan and the others keep
+with the robot driving on at its current command), so a walker's push on the target is seen coming; with
+``sf_predict`` (and ``model_predict`` off) the same social force is rolled forward from everybody's current
+position and velocity only, without goals or plans (:func:`predict_people_tracks`: what a robot could predict
+from its tracks and a map); with ``plan_aware`` only, the target walks its plan and the others keep
 their velocity; with neither, everybody keeps their velocity (the session-2 teacher).  Where the chosen side
 spot is blocked by a wall or a static disc, the other side is taken, else the spot straight behind the target
 (``fall_behind``).  Cost of one candidate (all terms summed over the horizon steps k = 1..H, time-weighted
@@ -166,7 +169,7 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
         dw, dd = obstacle_clearances(q)
         return jnp.minimum(dw.min(-1), dd.min(-1))
 
-    use_model = p.model_predict and pred is not None
+    use_model = (p.model_predict or p.sf_predict) and pred is not None
     if use_model:
         pp, pv = pred
         t_future = pp[:h, 0]  # (H, 2)
@@ -254,4 +257,33 @@ def predict_people(state: EnvState, phys: PhysicsParams, static: EnvStatic, step
         return (ppl, tgt, pose), (ppl.pos, ppl.vel)
 
     _, (pos, vel) = jax.lax.scan(body, (state.people, state.target, state.robot.pose), None, length=steps)
+    return pos, vel
+
+
+def predict_people_tracks(state: EnvState, phys: PhysicsParams, static: EnvStatic, steps: int
+                          ) -> tuple[jax.Array, jax.Array]:
+    """Like :func:`predict_people` (same output), but from what a robot could know: every person's position
+    and velocity now and the map, no goals, plans or scenario.  Each person keeps heading in its current
+    direction at its current speed (the driving term of the social force) and avoids the others, the walls,
+    the static discs and the robot driving on at its current command, for ``DWAParams.sf_predict``.  It
+    shows a walker's push on the target coming, but not a turn at a waypoint."""
+    from attend_jax.social_force import integrate_people, social_force, speed_limit
+
+    ppl, w, sp = state.people, phys.world, phys.sim
+    speed0 = jnp.linalg.norm(ppl.vel, axis=-1)
+    gdir = jnp.where(speed0[:, None] > 1e-6, ppl.vel / jnp.maximum(speed0, 1e-6)[:, None], 0.0)
+    vmax = speed_limit(speed0, sp.vmax_factor)
+    slot0 = jnp.arange(static.max_people) == 0
+    feels = ~slot0 | static.target_repelled_by_robot
+
+    def body(c: tuple, _: None) -> tuple:
+        pos, vel, pose = c
+        pose = unicycle_step(pose, state.robot.cmd, sp.dt)
+        robot_vel = state.robot.cmd[0] * jnp.stack([jnp.cos(pose[2]), jnp.sin(pose[2])])
+        acc = social_force(pos, vel, gdir, speed0, ppl.active, w.walls, w.wall_mask, state.discs, w.disc_mask,
+                           pose[:2], robot_vel, static.repelled_by_robot, phys.social, feels_robot=feels)
+        pos, vel = integrate_people(pos, vel, acc, vmax, sp.dt, ~ppl.active)
+        return (pos, vel, pose), (pos, vel)
+
+    _, (pos, vel) = jax.lax.scan(body, (ppl.pos, ppl.vel, state.robot.pose), None, length=steps)
     return pos, vel

@@ -131,22 +131,55 @@ def test_people_prediction_is_the_simulator_rolled_forward() -> None:
     assert np.all(steps > 0.01)
 
 
-@pytest.mark.parametrize("mode", ["constant", "plan", "model"])
+def test_track_prediction_keeps_velocity_when_alone_and_deflects_when_people_meet() -> None:
+    # predict_people_tracks: a person with nobody and nothing near keeps its velocity exactly (oracle: the
+    # straight line pos + vel t); two people walking head on are pushed off that line, as the crowd model does
+    from attend_jax.dwa import predict_people_tracks
+
+    env, params, reset, _, _ = _env(crowd=6)
+    _, st = reset(jax.random.key(5), params)
+    ppl = st.people
+    active = jnp.zeros_like(ppl.active).at[0].set(True).at[1].set(True)
+    far = jnp.array([[500.0, 500.0], [520.0, 500.0]], jnp.float32)  # 20 m apart, far outside every wall
+    vel = jnp.array([[1.0, 0.2], [-0.8, 0.1]], jnp.float32)
+    pos = ppl.pos.at[:2].set(far)
+    st1 = st.replace(people=ppl.replace(pos=pos, vel=ppl.vel.at[:2].set(vel), active=active))
+    predict = jax.jit(lambda s: predict_people_tracks(s, params.physics, env.static, 8))
+    p1, v1 = predict(st1)
+    t = params.physics.sim.dt * np.arange(1, 9)[:, None]
+    np.testing.assert_allclose(np.asarray(p1[:, :2]), np.asarray(far)[None] + np.asarray(vel)[None] * t[..., None],
+                               atol=1e-4)
+    np.testing.assert_allclose(np.asarray(v1[:, :2]), np.broadcast_to(np.asarray(vel), (8, 2, 2)), atol=1e-5)
+    # head on, 1.5 m apart and slightly offset: both swerve (lateral velocity appears), unlike the straight line
+    meet = jnp.array([[500.0, 500.0], [501.5, 500.1]], jnp.float32)
+    st2 = st1.replace(people=st1.people.replace(pos=pos.at[:2].set(meet), vel=st1.people.vel.at[:2].set(
+        jnp.array([[1.0, 0.0], [-1.0, 0.0]], jnp.float32))))
+    p2, v2 = predict(st2)
+    assert float(jnp.abs(v2[:, :2, 1]).max()) > 0.05
+    shift = jnp.array([0.8, 0.0], jnp.float32)  # 8 periods at 1 m/s
+    cv_gap = float(jnp.linalg.norm(meet[0] + shift - (meet[1] - shift)))  # 0.14 m: they would overlap
+    assert float(jnp.linalg.norm(p2[-1, 0] - p2[-1, 1])) > cv_gap + 0.2
+
+
+@pytest.mark.parametrize("mode", ["constant", "plan", "model", "tracks"])
 def test_every_prediction_mode_gives_a_valid_action(mode: str) -> None:
-    from attend_jax.dwa import dwa_action, predict_people
+    from attend_jax.dwa import dwa_action, predict_people, predict_people_tracks
 
     env, params, reset, _, _ = _env(crowd=4)
     _, st = reset(jax.random.key(4), params)
-    d = DWAParams(plan_aware=mode != "constant", model_predict=mode == "model")
+    d = DWAParams(plan_aware=mode != "constant", model_predict=mode == "model", sf_predict=mode == "tracks")
     ph, rp, rw, w = params.physics, params.physics.robot, params.reward, params.physics.world
-    pred = predict_people(st, ph, env.static, d.horizon_steps + d.lead_steps) if mode == "model" else None
+    n = d.horizon_steps + d.lead_steps
+    pred = (predict_people(st, ph, env.static, n) if mode == "model"
+            else predict_people_tracks(st, ph, env.static, n) if mode == "tracks" else None)
     a = dwa_action(st, st.target.user_state, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
                    w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.lost_window_m, rw.acc_t_thresh, rw.acc_r_thresh,
                    p=d, pred=pred)
     assert a.shape == (2,) and bool(jnp.all(jnp.isfinite(a))) and bool(jnp.all(jnp.abs(a) <= 1.0 + 1e-6))
     # the same mode chosen in the config's dwa section reaches the env's expert
     sets = ["obs.kind=lid", "env.crowd_min=4", "env.crowd_max=4", "lidar.noise=false", "perception.enabled=false",
-            f"dwa.plan_aware={str(mode != 'constant').lower()}", f"dwa.model_predict={str(mode == 'model').lower()}"]
+            f"dwa.plan_aware={str(mode != 'constant').lower()}", f"dwa.model_predict={str(mode == 'model').lower()}",
+            f"dwa.sf_predict={str(mode == 'tracks').lower()}"]
     env2, params2 = make_env(load_config("configs/walk.yaml", sets))
     assert env2.dwa == d
     np.testing.assert_allclose(np.asarray(jax.jit(lambda s: env2.expert_action(s, params2, "dwa"))(st)),
