@@ -120,6 +120,13 @@ class PeopleConfig:
     frac_standing: float = 0.2  # fraction of the crowd that stands still
     frac_talking: float = 0.3  # fraction of the crowd in talking groups of 2-3
     waypoint_tol_m: float = 0.4  # m, a waypoint counts as reached within this distance
+    # m/s, fastest a walking person (the target included) may move AGAINST its desired direction; the excess
+    # backward component of the social-force velocity is removed, so a person who meets a walker head on
+    # stops and sidesteps instead of walking backwards.  The default (above every person's speed limit)
+    # never acts: the SPEC's plain Helbing-Molnar model, in which a walker coming through a gap pushes the
+    # target back at up to 1.5 m/s (median 0.7 m/s in the 24 % of the DWA teacher's walking cases where it
+    # happens; docs/RESULTS.md, "Session 7")
+    backward_max_mps: float = 10.0
 
 
 @dataclass(frozen=True)

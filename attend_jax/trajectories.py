@@ -29,7 +29,7 @@ def protocol_trajectories(policy: str, cfg: Config, cases: Sequence[int], world:
                           max_steps: int | None = None) -> list[dict[str, Any]]:
     """Replay protocol ``cases`` for ``policy``.  Returns one dict per case: ``robot`` (T, 3) poses [m, rad],
     ``target`` (T, 2) positions [m], ``others`` (T, P-1, 2) with NaN for inactive slots, ``user_state`` (T,)
-    int, ``end`` (one of :data:`ENDS`, or ``unfinished``), ``collision_with`` (a name in
+    int, ``waypoint_idx`` (T,) int, the index into ``plan`` (W, 2) [m] of the waypoint the target heads for, ``end`` (one of :data:`ENDS`, or ``unfinished``), ``collision_with`` (a name in
     :data:`attend_jax.evaluation.COLLISION_KINDS` when the case ended in a collision, else ``None``), ``steps``
     and ``dt`` [s].  Row 0 is the reset state."""
     proto = get_protocol(policy, cfg, world, max_steps)
@@ -48,7 +48,8 @@ def protocol_trajectories(policy: str, cfg: Config, cases: Sequence[int], world:
 
     def snap(s: Any) -> tuple:
         others = np.where(np.asarray(s.people.active)[:, 1:, None], np.asarray(s.people.pos[:, 1:]), np.nan)
-        return (np.asarray(s.robot.pose), np.asarray(s.people.pos[:, 0]), others, np.asarray(s.target.user_state))
+        return (np.asarray(s.robot.pose), np.asarray(s.people.pos[:, 0]), others, np.asarray(s.target.user_state),
+                np.asarray(s.target.idx))
 
     n = len(cases)
     rec = [snap(states)]
@@ -73,7 +74,9 @@ def protocol_trajectories(policy: str, cfg: Config, cases: Sequence[int], world:
         out.append({"case": int(cases[i]), "robot": np.stack([r[0][i] for r in rec[:stop]]),
                     "target": np.stack([r[1][i] for r in rec[:stop]]),
                     "others": np.stack([r[2][i] for r in rec[:stop]]),
-                    "user_state": np.array([r[3][i] for r in rec[:stop]]), "end": end[i],
+                    "user_state": np.array([r[3][i] for r in rec[:stop]]),
+                    "waypoint_idx": np.array([r[4][i] for r in rec[:stop]]),
+                    "plan": np.asarray(states.target.plan[i])[:int(states.target.plan_len[i])], "end": end[i],
                     "collision_with": hit[i], "steps": stop - 1,
                     "dt": float(params.physics.sim.dt)})
     return out

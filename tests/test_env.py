@@ -358,3 +358,38 @@ def test_reward_by_true_state_switch() -> None:
     # the walking and sitting sets differ at this pose (the lobe's peak against far off the sitting spot)
     assert float(rewards.reward_terms("walk", *args(st))["relative_position"]) > 0.9
     assert float(rewards.reward_terms("sit", *args(st))["relative_position"]) < 0.5
+
+
+def test_backward_limit_removes_only_the_excess_backward_speed() -> None:
+    """people.backward_max_mps: a walking target set moving backwards keeps its velocity's sideways part and
+    its backward part is cut to the limit (oracle: the unlimited step with that component raised by hand);
+    the default never acts (the same step bit for bit as no limit)."""
+    from attend_jax.scenarios import target_intent
+    from attend_jax.sim import people_step
+
+    env, params, _ = _env("walk", "lid", ("env.crowd_min=0", "env.crowd_max=0"))
+    _, st = jax.jit(env.reset)(jax.random.key(2), params)
+    gdir, walks = target_intent(st.target, st.people.pos[0], params.physics.sim)
+    assert bool(walks)
+    side = jnp.array([-gdir[1], gdir[0]])
+    ppl = st.people.replace(vel=st.people.vel.at[0].set(-1.0 * gdir + 0.3 * side))  # backwards and aside
+    st = st.replace(people=ppl)
+    far = st.robot.pose.at[:2].add(50.0)  # the robot far away: no force from it
+
+    def step(p):
+        new, _ = jax.jit(lambda s, q: people_step(s.people, s.target, s.discs, far, jnp.zeros(2), q.physics,
+                                                    env.static))(st, p)
+        return np.asarray(new.pos[0]), np.asarray(new.vel[0])
+
+    pos0, vel0 = step(params)  # the default: 10 m/s, never acts
+    along0 = float(vel0 @ np.asarray(gdir))
+    assert along0 < -0.4  # the driving term alone does not stop a 1 m/s backward motion in one period
+    for limit in (0.0, 0.3):
+        pos, vel = step(_with_sim(params, backward_max_mps=limit))
+        want = vel0 + (-limit - along0) * np.asarray(gdir)
+        np.testing.assert_allclose(vel, want, atol=1e-6)
+        np.testing.assert_allclose(pos, np.asarray(st.people.pos[0]) + want * float(params.physics.sim.dt), atol=1e-6)
+    pos_big, vel_big = step(_with_sim(params, backward_max_mps=5.0))
+    np.testing.assert_array_equal(vel_big, vel0) and np.testing.assert_array_equal(pos_big, pos0)
+    with pytest.raises(ConfigError, match="people.backward_max_mps"):
+        _env("walk", "lid", ("people.backward_max_mps=-0.1",))

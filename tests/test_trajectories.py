@@ -33,6 +33,10 @@ def test_replayed_cases_end_as_in_the_protocol(tmp_path):
         if want != "unfinished":
             assert tr["steps"] == int(pc["length"][i])
         assert tr["robot"].shape == (tr["steps"] + 1, 3) and tr["target"].shape == (tr["steps"] + 1, 2)
+        # the target heads for a waypoint of its plan, and it only moves on along the plan
+        wi = tr["waypoint_idx"]
+        assert wi.shape == (tr["steps"] + 1,) and np.all(np.diff(wi) >= 0) and 0 <= wi.min() and wi.max() < len(tr["plan"])
+        assert tr["plan"].ndim == 2 and tr["plan"].shape[1] == 2
         # the robot moves at most v_max * dt per period
         step = np.linalg.norm(np.diff(tr["robot"][:, :2], axis=0), axis=-1)
         assert np.all(step <= 1.2 * 0.1 + 1e-5)
