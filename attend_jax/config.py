@@ -127,6 +127,10 @@ class PeopleConfig:
     # target back at up to 1.5 m/s (median 0.7 m/s in the 24 % of the DWA teacher's walking cases where it
     # happens; docs/RESULTS.md, "Session 7")
     backward_max_mps: float = 10.0
+    # m/s, the same cap for the target alone (the lower of the two applies to it): the user is not pushed
+    # back into its attendant, and the crowd keeps its plain dynamics.  Capping everybody made the walkers
+    # bump into the robot more (they can no longer back away from it); docs/RESULTS.md, "Session 7"
+    target_backward_max_mps: float = 10.0
 
 
 @dataclass(frozen=True)

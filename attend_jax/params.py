@@ -87,6 +87,7 @@ class SimParams:
     frac_talking: jax.Array
     waypoint_tol_m: jax.Array  # m
     backward_max_mps: jax.Array  # m/s, people.backward_max_mps
+    target_backward_max_mps: jax.Array  # m/s, people.target_backward_max_mps
     seat_arrive_m: jax.Array  # m
     talk_arrive_m: jax.Array  # m
     stand_min_s: jax.Array  # s
@@ -122,7 +123,7 @@ class SimParams:
             height_mean=f(p.height_mean), height_std=f(p.height_std),
             seated_height_mean=f(p.seated_height_mean), seated_height_std=f(p.seated_height_std),
             frac_standing=f(p.frac_standing), frac_talking=f(p.frac_talking), waypoint_tol_m=f(p.waypoint_tol_m),
-            backward_max_mps=f(p.backward_max_mps),
+            backward_max_mps=f(p.backward_max_mps), target_backward_max_mps=f(p.target_backward_max_mps),
             seat_arrive_m=f(s.seat_arrive_m), talk_arrive_m=f(s.talk_arrive_m),
             stand_min_s=f(s.stand_min_s), stand_max_s=f(s.stand_max_s), sit_min_s=f(s.sit_min_s),
             sit_max_s=f(s.sit_max_s), talk_min_s=f(s.talk_min_s), talk_max_s=f(s.talk_max_s),
@@ -154,8 +155,9 @@ def check_config(cfg: Config) -> None:
             raise ConfigError(f"robot.{key}: must be >= 0 (0 = no limit), got {getattr(cfg.robot, key)}")
     if cfg.obs.resolution < 4:
         raise ConfigError(f"obs.resolution: must be >= 4 cells, got {cfg.obs.resolution}")
-    if cfg.people.backward_max_mps < 0.0:
-        raise ConfigError(f"people.backward_max_mps: must be >= 0 m/s, got {cfg.people.backward_max_mps}")
+    for key in ("backward_max_mps", "target_backward_max_mps"):
+        if getattr(cfg.people, key) < 0.0:
+            raise ConfigError(f"people.{key}: must be >= 0 m/s, got {getattr(cfg.people, key)}")
     if cfg.people.frac_standing + cfg.people.frac_talking > 1.0:
         raise ConfigError("people.frac_standing + people.frac_talking: must not exceed 1")
     for lo, hi in (("stand_min_s", "stand_max_s"), ("sit_min_s", "sit_max_s"), ("talk_min_s", "talk_max_s"),

@@ -258,9 +258,10 @@ def people_step(people: PeopleState, target: TargetState, discs: jax.Array, robo
     frozen = ~ppl.active | (slot0 & held0)
     vmax = sp.vmax_factor * ppl.desired_speed
     pos, vel = integrate_people(ppl.pos, ppl.vel, acc, vmax, sp.dt, frozen)
-    # people.backward_max_mps: a walking person moves against its desired direction at most this fast
+    # people.(target_)backward_max_mps: a walking person moves against its desired direction at most this fast
     along = jnp.sum(vel * gdir, axis=-1)
-    excess = jnp.minimum(along + sp.backward_max_mps, 0.0)  # < 0: backwards faster than allowed
+    back_max = jnp.where(slot0, jnp.minimum(sp.backward_max_mps, sp.target_backward_max_mps), sp.backward_max_mps)
+    excess = jnp.minimum(along + back_max, 0.0)  # < 0: backwards faster than allowed
     clamp = moving & ~frozen & (excess < 0.0)
     vel = jnp.where(clamp[:, None], vel - excess[:, None] * gdir, vel)
     pos = jnp.where(clamp[:, None], ppl.pos + vel * sp.dt, pos)

@@ -389,7 +389,38 @@ def test_backward_limit_removes_only_the_excess_backward_speed() -> None:
         want = vel0 + (-limit - along0) * np.asarray(gdir)
         np.testing.assert_allclose(vel, want, atol=1e-6)
         np.testing.assert_allclose(pos, np.asarray(st.people.pos[0]) + want * float(params.physics.sim.dt), atol=1e-6)
+        # the target-only cap does the same to the target (the only walker here)
+        _, vel_t = step(_with_sim(params, target_backward_max_mps=limit))
+        np.testing.assert_allclose(vel_t, want, atol=1e-6)
     pos_big, vel_big = step(_with_sim(params, backward_max_mps=5.0))
-    np.testing.assert_array_equal(vel_big, vel0) and np.testing.assert_array_equal(pos_big, pos0)
-    with pytest.raises(ConfigError, match="people.backward_max_mps"):
-        _env("walk", "lid", ("people.backward_max_mps=-0.1",))
+    np.testing.assert_array_equal(vel_big, vel0)
+    np.testing.assert_array_equal(pos_big, pos0)
+    for key in ("backward_max_mps", "target_backward_max_mps"):
+        with pytest.raises(ConfigError, match=f"people.{key}"):
+            _env("walk", "lid", (f"people.{key}=-0.1",))
+
+
+def test_target_backward_cap_leaves_the_crowd_alone() -> None:
+    """people.target_backward_max_mps caps the target only; people.backward_max_mps caps walkers too."""
+    from attend_jax.people import MODE_WALK, walker_intent
+    from attend_jax.sim import people_step
+
+    env, params, _ = _env("walk", "lid", ("env.crowd_min=8", "env.crowd_max=8", "people.frac_standing=0.0",
+                                          "people.frac_talking=0.0"))
+    _, st = jax.jit(env.reset)(jax.random.key(4), params)
+    walkers = np.flatnonzero(np.asarray(st.people.active & (st.people.mode == MODE_WALK)))
+    assert walkers.size > 0
+    j = int(walkers[0])
+    _, gdir = walker_intent(st.people, params.physics.world, params.physics.sim)
+    st = st.replace(people=st.people.replace(vel=st.people.vel.at[j].set(-1.0 * gdir[j])))
+    far = st.robot.pose.at[:2].add(50.0)
+
+    def walker_vel(p):
+        new, _ = jax.jit(lambda s, q: people_step(s.people, s.target, s.discs, far, jnp.zeros(2), q.physics,
+                                                    env.static))(st, p)
+        return np.asarray(new.vel[j])
+
+    v0 = walker_vel(params)
+    assert float(v0 @ np.asarray(gdir[j])) < -0.4
+    np.testing.assert_array_equal(walker_vel(_with_sim(params, target_backward_max_mps=0.0)), v0)
+    assert float(walker_vel(_with_sim(params, backward_max_mps=0.0)) @ np.asarray(gdir[j])) > -1e-6
