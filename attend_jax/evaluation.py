@@ -423,6 +423,28 @@ def protocol_config(policy: str, config: str | None = None, scenario: str | None
     return load_config(cfg_path, sets)
 
 
+#: episode fields that training and the protocol set differently by design (world, route, time limit)
+_TRAINING_ONLY = {("env", "world"), ("env", "test_world"), ("env", "designated_route")}
+
+
+def training_dynamics_differences(policy: str, cfg: Config) -> list[str]:
+    """``section.key=trained (protocol: value)`` for each episode field (:data:`EPISODE_SECTIONS`) in which
+    the training config saved beside an exported policy (``config.yaml``) differs from the protocol's
+    ``cfg``, e.g. a policy trained under ``people.target_backward_max_mps=0.0`` and evaluated with the
+    default.  The protocol's config is what counts; this only says what the policy was trained under.
+    Empty for the baselines and for a policy directory without ``config.yaml``."""
+    path = Path(policy) / "config.yaml"
+    if policy in BASELINES or not path.is_file():
+        return []
+    trained, now = asdict(load_config(path)), asdict(cfg)
+    out = []
+    for sec in EPISODE_SECTIONS:
+        for key, val in trained[sec].items():
+            if (sec, key) not in _TRAINING_ONLY and now[sec].get(key) != val:
+                out.append(f"{sec}.{key}={val} (protocol: {now[sec].get(key)})")
+    return out
+
+
 def batch_policy_for(policy: str, env: AttendEnv, params: EnvParams) -> BatchPolicy:
     """A :data:`BatchPolicy` for a baseline name or an exported-policy directory (the exported actor is
     checked against the numpy forward pass on the first four cases' reset observations)."""

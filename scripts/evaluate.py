@@ -41,12 +41,16 @@ def main() -> None:
 
     def go() -> None:
         from attend_jax.config import ConfigError
-        from attend_jax.evaluation import evaluate, protocol_config
+        from attend_jax.evaluation import evaluate, protocol_config, training_dynamics_differences
 
         if args.trials < 1:
             raise ConfigError(f"--trials: must be >= 1, got {args.trials}")
         sets = tuple(args.set) + ((f"sim.backend={args.backend}",) if args.backend else ())
         cfg = protocol_config(args.policy, args.config, args.scenario, sets)
+        diff = training_dynamics_differences(args.policy, cfg)
+        if diff:  # not an error: a policy may be tested under other dynamics on purpose
+            print(f"note: {args.policy} was trained with {', '.join(diff)}; pass --set section.key=value to "
+                  "evaluate under its training dynamics", file=sys.stderr)
         report, timing = evaluate(args.policy, cfg, world=args.world, trials=args.trials,
                                   max_steps=args.max_steps, chunk=args.chunk)
         print(f"compile {timing['compile_s']:.1f} s, run {timing['run_s']:.1f} s", file=sys.stderr)

@@ -387,3 +387,20 @@ def test_in_training_eval_is_the_protocol_prefix(tmp_path):
     env_off, ep_off = make_env(ev.eval_config(off), off.env.test_world)
     _, st_off = jax.vmap(env_off.reset, in_axes=(0, None))(jax.vmap(jax.random.key)(ids), ep_off)
     assert not np.allclose(np.asarray(st_off.people.pos[:, 0]), np.asarray(states.people.pos[:, 0]))
+
+
+def test_training_dynamics_differences_name_the_fields(tmp_path):
+    """A policy's saved training config that differs from the protocol's in an episode field is reported
+    (what evaluate.py prints as a note); the training-only fields (worlds, route) are not."""
+    from attend_jax.config import load_config, save_config
+    from attend_jax.evaluation import protocol_config, training_dynamics_differences
+
+    save_config(load_config("configs/walk.yaml", ["people.target_backward_max_mps=0.0", "obs.window_m=4.0",
+                                                  "env.designated_route=false"]), tmp_path / "config.yaml")
+    cfg = protocol_config("geometric")
+    assert training_dynamics_differences(str(tmp_path), cfg) == [
+        "people.target_backward_max_mps=0.0 (protocol: 10.0)"]
+    same = protocol_config("geometric", overrides=("people.target_backward_max_mps=0.0",))
+    assert training_dynamics_differences(str(tmp_path), same) == []
+    assert training_dynamics_differences("geometric", cfg) == []
+    assert training_dynamics_differences(str(tmp_path / "none"), cfg) == []
