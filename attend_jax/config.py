@@ -280,6 +280,10 @@ class DWAConfig:
     # current velocity and avoids the others, the walls and the robot; no goals, plans or scenario), the
     # prediction a robot could make from its tracks and a map.  Overrides plan_aware
     sf_predict: bool = False
+    # m, the teacher avoids only the other people inside a square of this side around the robot now (robot
+    # frame), as a student's local map shows them (obs.window_m); 0 = everybody in the world (the default).
+    # A measure of what the map's range costs, not a teacher setting
+    sense_window_m: float = 0.0
     lead_steps: int = 3  # static: periods, lead_s for model_predict
     # static (with plan_aware): where the side spot is blocked by a wall or a static disc (a robot disc
     # there would keep less than spot_clear_m), take the other side, else fall in behind_m behind the target

@@ -186,6 +186,40 @@ def test_every_prediction_mode_gives_a_valid_action(mode: str) -> None:
                                np.asarray(a), atol=1e-6)
 
 
+def test_sense_window_hides_the_people_outside_it() -> None:
+    # oracle: a window that holds nobody gives the action of the same scene with the others made inactive
+    # (prediction by constant velocity, so the others' presence acts only through the cost); a window
+    # around the whole world gives the default action
+    from attend_jax.dwa import dwa_action
+
+    env, params, reset, _, _ = _env(crowd=8)
+    ph, rp, rw, w = params.physics, params.physics.robot, params.reward, params.physics.world
+    checked = 0
+    for seed in range(6):
+        _, st = reset(jax.random.key(seed), params)
+        # an other person 0.7 m ahead of the robot, walking towards it: it shapes the default action
+        pose = st.robot.pose
+        ahead = pose[:2] + 0.7 * jnp.array([jnp.cos(pose[2]), jnp.sin(pose[2])])
+        ppl = st.people.replace(pos=st.people.pos.at[1].set(ahead), active=st.people.active.at[1].set(True),
+                                vel=st.people.vel.at[1].set(-0.5 * jnp.array([jnp.cos(pose[2]), jnp.sin(pose[2])])))
+        st = st.replace(people=ppl, robot=st.robot.replace(cmd=jnp.array([0.8, 0.0], jnp.float32)))
+        alone = st.replace(people=ppl.replace(active=ppl.active.at[1:].set(False)))
+
+        def act(s, sense):
+            d = DWAParams(plan_aware=False, model_predict=False, sense_window_m=sense)
+            return np.asarray(dwa_action(s, s.target.user_state, rp.v_max, rp.w_max, ph.sim.dt, rp.radius,
+                                         ph.sim.person_radius, w.walls, w.wall_mask, w.disc_mask,
+                                         0.5 * ph.sim.lost_window_m, rw.acc_t_thresh, rw.acc_r_thresh, p=d))
+
+        full, none = act(st, 0.0), act(alone, 0.0)
+        if np.allclose(full, none):
+            continue  # this scene's others do not change the choice: nothing to tell apart
+        checked += 1
+        np.testing.assert_allclose(act(st, 0.01), none, atol=1e-6)
+        np.testing.assert_allclose(act(st, 1e4), full, atol=1e-6)
+    assert checked >= 1
+
+
 def test_dwa_section_bad_values_name_the_key() -> None:
     from attend_jax.config import ConfigError
 
