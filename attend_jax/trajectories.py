@@ -167,4 +167,42 @@ def collision_context(trajs: Sequence[dict[str, Any]], swing_deg: float = 30.0, 
     return out
 
 
-__all__ = ["ENDS", "collision_context", "plot_trajectories", "protocol_trajectories", "target_motion_before_end"]
+def target_backward(tr: dict[str, Any], speed_mps: float = 0.2, min_s: float = 0.5) -> dict[str, Any] | None:
+    """Whether the target walked backwards: its velocity (finite differences of ``target``) along the
+    direction to the waypoint it heads for (``plan[waypoint_idx]``) below ``-speed_mps`` for at least
+    ``min_s`` in a row.  Returns ``{"case", "longest_s", "total_s", "peak_mps"}`` (peak: the fastest
+    backward speed [m/s]) or ``None`` when it never did."""
+    tgt, dt = tr["target"], tr["dt"]
+    if len(tgt) < 2:
+        return None
+    v = np.diff(tgt, axis=0) / dt
+    g = tr["plan"][tr["waypoint_idx"][:-1]] - tgt[:-1]
+    g = g / np.maximum(np.linalg.norm(g, axis=-1, keepdims=True), 1e-6)
+    along = np.sum(v * g, axis=-1)
+    back = along < -speed_mps
+    longest = run = 0
+    for b in back:
+        run = run + 1 if b else 0
+        longest = max(longest, run)
+    if longest * dt < min_s - 1e-9:
+        return None
+    return {"case": tr["case"], "longest_s": float(longest * dt), "total_s": float(back.sum() * dt),
+            "peak_mps": float(-along.min())}
+
+
+def backward_summary(trajs: Sequence[dict[str, Any]], speed_mps: float = 0.2, min_s: float = 0.5
+                     ) -> dict[str, Any]:
+    """How the cases in which the target walked backwards (:func:`target_backward`) ended, against the rest:
+    ``{"cases", "ends_with", "ends_without", "peak_mps_median", "rows"}``."""
+    rows, with_, without = [], dict.fromkeys(ENDS + ("unfinished",), 0), dict.fromkeys(ENDS + ("unfinished",), 0)
+    for tr in trajs:
+        b = target_backward(tr, speed_mps, min_s)
+        (with_ if b else without)[tr["end"]] += 1
+        if b:
+            rows.append(b)
+    return {"cases": len(rows), "ends_with": with_, "ends_without": without,
+            "peak_mps_median": float(np.median([r["peak_mps"] for r in rows])) if rows else None, "rows": rows}
+
+
+__all__ = ["ENDS", "backward_summary", "collision_context", "plot_trajectories", "protocol_trajectories",
+           "target_backward", "target_motion_before_end"]

@@ -6,7 +6,11 @@ Replays cases 0..trials-1 of the protocol (``--policy``, ``--config``, ``--scena
 as for ``scripts/evaluate.py``), then counts the collisions with the target by what the target did in the
 2 s before: ``turned`` (its heading swung by more than ``--swing-deg``), ``slowed`` (its speed fell below
 ``--slow-ratio`` of the earlier speed), ``straight``.  Method: attend_jax/trajectories.py::collision_context.
-Prints a summary line per class (or JSON with ``--json``).  Bad input prints one line and exits with status 2.
+Also counts the cases in which the target walked backwards, against the direction to its waypoint, faster
+than ``--backward-mps`` for ``--backward-s`` in a row (pushed back by walkers: the social force's
+``people.target_backward_max_mps``), and how those cases ended (``backward`` in the JSON; method:
+trajectories.py::backward_summary).  Prints a summary line per class (or JSON with ``--json``).  Bad input
+prints one line and exits with status 2.
 """
 
 from __future__ import annotations
@@ -27,21 +31,27 @@ def main() -> None:
     add_protocol_args(ap, trials=150)
     ap.add_argument("--swing-deg", type=float, default=30.0, help="deg, heading swing that counts as a turn")
     ap.add_argument("--slow-ratio", type=float, default=0.5, help="speed fraction that counts as slowing")
+    ap.add_argument("--backward-mps", type=float, default=0.2, help="m/s, backward speed that counts")
+    ap.add_argument("--backward-s", type=float, default=0.5, help="s, for at least this long in a row")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
     def go() -> None:
         from attend_jax.config import ConfigError
         from attend_jax.evaluation import protocol_config
-        from attend_jax.trajectories import ENDS, collision_context, protocol_trajectories
+        from attend_jax.trajectories import ENDS, backward_summary, collision_context, protocol_trajectories
 
         if args.trials < 1:
             raise ConfigError(f"--trials {args.trials}: expected at least 1")
+        if args.backward_mps < 0.0 or args.backward_s <= 0.0:
+            raise ConfigError(f"--backward-mps {args.backward_mps} / --backward-s {args.backward_s}: expected >= 0 "
+                              "m/s and > 0 s")
         cfg = protocol_config(args.policy, args.config, args.scenario, tuple(args.set))
         trajs = protocol_trajectories(args.policy, cfg, range(args.trials), args.world, args.max_steps)
         ctx = collision_context(trajs, args.swing_deg, args.slow_ratio)
         ends = {e: sum(t["end"] == e for t in trajs) for e in ENDS}
-        report = {"policy": args.policy, "trials": args.trials, "ends": ends, **ctx}
+        back = backward_summary(trajs, args.backward_mps, args.backward_s)
+        report = {"policy": args.policy, "trials": args.trials, "ends": ends, **ctx, "backward": back}
         if args.json:
             print(json.dumps(report))
             return
@@ -50,6 +60,9 @@ def main() -> None:
         for kind, rows in ctx["target"].items():
             where = ", ".join(f"{r['case']}@({r['end_xy'][0]:.1f},{r['end_xy'][1]:.1f})" for r in rows if "end_xy" in r)
             print(f"  target {kind}: {len(rows)}  {where}")
+        print(f"target walked backwards in {back['cases']} cases (median peak {back['peak_mps_median']} m/s): ends "
+              f"{ {k: v for k, v in back['ends_with'].items() if v} }; the others: "
+              f"{ {k: v for k, v in back['ends_without'].items() if v} }")
 
     run_cli(go)
 

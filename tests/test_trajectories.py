@@ -85,6 +85,27 @@ def test_collision_context_hand_made_cases():
         "turned": [1], "slowed": [2], "straight": [0], "short": [4]}
 
 
+def test_backward_walking_hand_made_cases():
+    # the target heads for a waypoint far along +x; oracle: the run lengths and speeds put in by hand
+    from attend_jax.trajectories import backward_summary, target_backward
+
+    def case(i, end, speeds):
+        x = np.concatenate([[0.0], np.cumsum(np.asarray(speeds) * 0.1)])
+        tgt = np.stack([x, np.zeros_like(x)], -1)
+        return {"case": i, "end": end, "dt": 0.1, "target": tgt, "plan": np.array([[100.0, 0.0]]),
+                "waypoint_idx": np.zeros(len(tgt), int)}
+
+    pushed = case(0, "collision", [1.0] * 20 + [-0.5] * 10 + [1.0] * 5)  # 1 s backwards at 0.5 m/s
+    brief = case(1, "goal", [1.0] * 20 + [-0.5] * 3 + [1.0] * 5)  # 0.3 s only
+    slow = case(2, "goal", [1.0] * 20 + [-0.1] * 10)  # backwards, but slower than 0.2 m/s
+    b = target_backward(pushed)
+    assert b["longest_s"] == pytest.approx(1.0) and b["peak_mps"] == pytest.approx(0.5, rel=1e-5)
+    assert target_backward(brief) is None and target_backward(slow) is None
+    assert target_backward(brief, min_s=0.3)["longest_s"] == pytest.approx(0.3)
+    s = backward_summary([pushed, brief, slow])
+    assert s["cases"] == 1 and s["ends_with"]["collision"] == 1 and s["ends_without"]["goal"] == 2
+
+
 def test_collision_context_script_bad_trials_is_one_line():
     r = subprocess.run([sys.executable, str(ROOT / "scripts/collision_context.py"), "--policy", "dwa", "--trials", "0"],
                        capture_output=True, text=True, cwd=ROOT)
