@@ -122,15 +122,15 @@ class PeopleConfig:
     waypoint_tol_m: float = 0.4  # m, a waypoint counts as reached within this distance
     # m/s, fastest a walking person (the target included) may move AGAINST its desired direction; the excess
     # backward component of the social-force velocity is removed, so a person who meets a walker head on
-    # stops and sidesteps instead of walking backwards.  The default (above every person's speed limit)
-    # never acts: the SPEC's plain Helbing-Molnar model, in which a walker coming through a gap pushes the
-    # target back at up to 1.5 m/s (median 0.7 m/s in the 24 % of the DWA teacher's walking cases where it
-    # happens; docs/RESULTS.md, "Session 7")
-    backward_max_mps: float = 10.0
+    # stops and sidesteps instead of walking backwards.  null (the default) = no cap: the SPEC's plain
+    # Helbing-Molnar model, in which walkers coming through a gap push the target back at up to 1.5 m/s
+    # (median 0.7 m/s, in 24 % of the DWA teacher's walking cases; docs/RESULTS.md, "Session 7").  Static: a
+    # cap adds the clamp to the compiled step, and without one the step is the uncapped program unchanged
+    backward_max_mps: float | None = None
     # m/s, the same cap for the target alone (the lower of the two applies to it): the user is not pushed
     # back into its attendant, and the crowd keeps its plain dynamics.  Capping everybody made the walkers
     # bump into the robot more (they can no longer back away from it); docs/RESULTS.md, "Session 7"
-    target_backward_max_mps: float = 10.0
+    target_backward_max_mps: float | None = None
 
 
 @dataclass(frozen=True)

@@ -216,12 +216,14 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
     marg = jnp.where(is_t, p.target_margin_m, p.margin_m)
     # dwa.sense_window_m: the others seen now, i.e. inside a square of that side around the robot (robot
     # frame), are the only ones the cost avoids; 0 = everybody (the default)
-    rel = ppl.pos - pose[:2]
-    cyaw, syaw = jnp.cos(pose[2]), jnp.sin(pose[2])
-    in_sq = jnp.maximum(jnp.abs(cyaw * rel[:, 0] + syaw * rel[:, 1]),
-                        jnp.abs(-syaw * rel[:, 0] + cyaw * rel[:, 1])) <= 0.5 * p.sense_window_m
-    seen = is_t | (p.sense_window_m <= 0.0) | in_sq
-    dp = jnp.where(ppl.active & seen, dp, 1e3)
+    seen = ppl.active
+    if p.sense_window_m > 0.0:  # static: the default's program is unchanged
+        rel = ppl.pos - pose[:2]
+        cyaw, syaw = jnp.cos(pose[2]), jnp.sin(pose[2])
+        in_sq = jnp.maximum(jnp.abs(cyaw * rel[:, 0] + syaw * rel[:, 1]),
+                            jnp.abs(-syaw * rel[:, 0] + cyaw * rel[:, 1])) <= 0.5 * p.sense_window_m
+        seen = seen & (is_t | in_sq)
+    dp = jnp.where(seen, dp, 1e3)
     # walls and static discs
     dwall, ddisc = obstacle_clearances(xy)  # (K, H, S), (K, H, C)
     clear = jnp.concatenate([dp, dwall, ddisc], axis=-1)  # (K, H, N)

@@ -42,6 +42,8 @@ class EnvStatic:
     #: part of this hashable record: :class:`attend_jax.env.AttendEnv` holds it and passes it to the sim).
     backend: str = "kinematic"
     reward_by_state: bool = False  # reward.by_true_state: the reward set follows the target's true state
+    backward_max_mps: float | None = None  # m/s, people.backward_max_mps (None = no cap)
+    target_backward_max_mps: float | None = None  # m/s, people.target_backward_max_mps (None = no cap)
 
     @classmethod
     def from_config(cls, cfg: Config) -> EnvStatic:
@@ -53,7 +55,8 @@ class EnvStatic:
             k_others=cfg.obs.k_others, oi_height=cfg.obs.oi_height, oi_width=cfg.obs.oi_width,
             plan_len=cfg.env.max_route_points + 4, backend=cfg.sim.backend, ego_motion=cfg.obs.ego_motion,
             ego_mark_m=cfg.obs.ego_mark_m, ego_segments=cfg.obs.ego_segments,
-            reward_by_state=cfg.reward.by_true_state,
+            reward_by_state=cfg.reward.by_true_state, backward_max_mps=cfg.people.backward_max_mps,
+            target_backward_max_mps=cfg.people.target_backward_max_mps,
         )
 
 
@@ -86,8 +89,6 @@ class SimParams:
     frac_standing: jax.Array
     frac_talking: jax.Array
     waypoint_tol_m: jax.Array  # m
-    backward_max_mps: jax.Array  # m/s, people.backward_max_mps
-    target_backward_max_mps: jax.Array  # m/s, people.target_backward_max_mps
     seat_arrive_m: jax.Array  # m
     talk_arrive_m: jax.Array  # m
     stand_min_s: jax.Array  # s
@@ -123,7 +124,7 @@ class SimParams:
             height_mean=f(p.height_mean), height_std=f(p.height_std),
             seated_height_mean=f(p.seated_height_mean), seated_height_std=f(p.seated_height_std),
             frac_standing=f(p.frac_standing), frac_talking=f(p.frac_talking), waypoint_tol_m=f(p.waypoint_tol_m),
-            backward_max_mps=f(p.backward_max_mps), target_backward_max_mps=f(p.target_backward_max_mps),
+
             seat_arrive_m=f(s.seat_arrive_m), talk_arrive_m=f(s.talk_arrive_m),
             stand_min_s=f(s.stand_min_s), stand_max_s=f(s.stand_max_s), sit_min_s=f(s.sit_min_s),
             sit_max_s=f(s.sit_max_s), talk_min_s=f(s.talk_min_s), talk_max_s=f(s.talk_max_s),
@@ -156,7 +157,7 @@ def check_config(cfg: Config) -> None:
     if cfg.obs.resolution < 4:
         raise ConfigError(f"obs.resolution: must be >= 4 cells, got {cfg.obs.resolution}")
     for key in ("backward_max_mps", "target_backward_max_mps"):
-        if getattr(cfg.people, key) < 0.0:
+        if getattr(cfg.people, key) is not None and getattr(cfg.people, key) < 0.0:
             raise ConfigError(f"people.{key}: must be >= 0 m/s, got {getattr(cfg.people, key)}")
     if cfg.people.frac_standing + cfg.people.frac_talking > 1.0:
         raise ConfigError("people.frac_standing + people.frac_talking: must not exceed 1")

@@ -258,13 +258,18 @@ def people_step(people: PeopleState, target: TargetState, discs: jax.Array, robo
     frozen = ~ppl.active | (slot0 & held0)
     vmax = sp.vmax_factor * ppl.desired_speed
     pos, vel = integrate_people(ppl.pos, ppl.vel, acc, vmax, sp.dt, frozen)
-    # people.(target_)backward_max_mps: a walking person moves against its desired direction at most this fast
-    along = jnp.sum(vel * gdir, axis=-1)
-    back_max = jnp.where(slot0, jnp.minimum(sp.backward_max_mps, sp.target_backward_max_mps), sp.backward_max_mps)
-    excess = jnp.minimum(along + back_max, 0.0)  # < 0: backwards faster than allowed
-    clamp = moving & ~frozen & (excess < 0.0)
-    vel = jnp.where(clamp[:, None], vel - excess[:, None] * gdir, vel)
-    pos = jnp.where(clamp[:, None], ppl.pos + vel * sp.dt, pos)
+    caps = (static.backward_max_mps, static.target_backward_max_mps)
+    if any(c is not None for c in caps):  # static: without a cap the step is the plain program
+        # people.(target_)backward_max_mps: a walking person moves against its desired direction at most this fast
+        inf = float("inf")
+        crowd_cap = inf if caps[0] is None else caps[0]
+        target_cap = min(crowd_cap, inf if caps[1] is None else caps[1])
+        along = jnp.sum(vel * gdir, axis=-1)
+        back_max = jnp.where(slot0, target_cap, crowd_cap)
+        excess = jnp.minimum(along + back_max, 0.0)  # < 0: backwards faster than allowed
+        clamp = moving & ~frozen & (excess < 0.0)
+        vel = jnp.where(clamp[:, None], vel - excess[:, None] * gdir, vel)
+        pos = jnp.where(clamp[:, None], ppl.pos + vel * sp.dt, pos)
     ppl = ppl.replace(pos=pos, vel=vel)
     ppl = ppl.replace(yaw=crowd.update_yaw(ppl, held0))
     target, ppl = scenarios.target_update(target, ppl, sp, static)

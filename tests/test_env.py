@@ -362,12 +362,13 @@ def test_reward_by_true_state_switch() -> None:
 
 def test_backward_limit_removes_only_the_excess_backward_speed() -> None:
     """people.backward_max_mps: a walking target set moving backwards keeps its velocity's sideways part and
-    its backward part is cut to the limit (oracle: the unlimited step with that component raised by hand);
-    the default never acts (the same step bit for bit as no limit)."""
+    its backward part is cut to the cap (oracle: the uncapped step with that component raised by hand); a
+    cap above the backward speed leaves the step as it was."""
     from attend_jax.scenarios import target_intent
     from attend_jax.sim import people_step
 
-    env, params, _ = _env("walk", "lid", ("env.crowd_min=0", "env.crowd_max=0"))
+    crowd = ("env.crowd_min=0", "env.crowd_max=0")
+    env, params, _ = _env("walk", "lid", crowd)
     _, st = jax.jit(env.reset)(jax.random.key(2), params)
     gdir, walks = target_intent(st.target, st.people.pos[0], params.physics.sim)
     assert bool(walks)
@@ -376,25 +377,25 @@ def test_backward_limit_removes_only_the_excess_backward_speed() -> None:
     st = st.replace(people=ppl)
     far = st.robot.pose.at[:2].add(50.0)  # the robot far away: no force from it
 
-    def step(p):
-        new, _ = jax.jit(lambda s, q: people_step(s.people, s.target, s.discs, far, jnp.zeros(2), q.physics,
-                                                    env.static))(st, p)
+    def step(*sets):
+        e, p, _ = _env("walk", "lid", crowd + sets)
+        new, _ = jax.jit(lambda s: people_step(s.people, s.target, s.discs, far, jnp.zeros(2), p.physics,
+                                               e.static))(st)
         return np.asarray(new.pos[0]), np.asarray(new.vel[0])
 
-    pos0, vel0 = step(params)  # the default: 10 m/s, never acts
+    pos0, vel0 = step()  # the default: no cap
     along0 = float(vel0 @ np.asarray(gdir))
     assert along0 < -0.4  # the driving term alone does not stop a 1 m/s backward motion in one period
+    dt = float(params.physics.sim.dt)
     for limit in (0.0, 0.3):
-        pos, vel = step(_with_sim(params, backward_max_mps=limit))
         want = vel0 + (-limit - along0) * np.asarray(gdir)
-        np.testing.assert_allclose(vel, want, atol=1e-6)
-        np.testing.assert_allclose(pos, np.asarray(st.people.pos[0]) + want * float(params.physics.sim.dt), atol=1e-6)
-        # the target-only cap does the same to the target (the only walker here)
-        _, vel_t = step(_with_sim(params, target_backward_max_mps=limit))
-        np.testing.assert_allclose(vel_t, want, atol=1e-6)
-    pos_big, vel_big = step(_with_sim(params, backward_max_mps=5.0))
-    np.testing.assert_array_equal(vel_big, vel0)
-    np.testing.assert_array_equal(pos_big, pos0)
+        for key in ("backward_max_mps", "target_backward_max_mps"):  # the target-only cap: the same here
+            pos, vel = step(f"people.{key}={limit}")
+            np.testing.assert_allclose(vel, want, atol=1e-6)
+            np.testing.assert_allclose(pos, np.asarray(st.people.pos[0]) + want * dt, atol=1e-6)
+    pos_big, vel_big = step("people.backward_max_mps=5.0")
+    np.testing.assert_allclose(vel_big, vel0, atol=1e-7)
+    np.testing.assert_allclose(pos_big, pos0, atol=1e-7)
     for key in ("backward_max_mps", "target_backward_max_mps"):
         with pytest.raises(ConfigError, match=f"people.{key}"):
             _env("walk", "lid", (f"people.{key}=-0.1",))
@@ -405,8 +406,8 @@ def test_target_backward_cap_leaves_the_crowd_alone() -> None:
     from attend_jax.people import MODE_WALK, walker_intent
     from attend_jax.sim import people_step
 
-    env, params, _ = _env("walk", "lid", ("env.crowd_min=8", "env.crowd_max=8", "people.frac_standing=0.0",
-                                          "people.frac_talking=0.0"))
+    crowd = ("env.crowd_min=8", "env.crowd_max=8", "people.frac_standing=0.0", "people.frac_talking=0.0")
+    env, params, _ = _env("walk", "lid", crowd)
     _, st = jax.jit(env.reset)(jax.random.key(4), params)
     walkers = np.flatnonzero(np.asarray(st.people.active & (st.people.mode == MODE_WALK)))
     assert walkers.size > 0
@@ -415,12 +416,13 @@ def test_target_backward_cap_leaves_the_crowd_alone() -> None:
     st = st.replace(people=st.people.replace(vel=st.people.vel.at[j].set(-1.0 * gdir[j])))
     far = st.robot.pose.at[:2].add(50.0)
 
-    def walker_vel(p):
-        new, _ = jax.jit(lambda s, q: people_step(s.people, s.target, s.discs, far, jnp.zeros(2), q.physics,
-                                                    env.static))(st, p)
+    def walker_vel(*sets):
+        e, p, _ = _env("walk", "lid", crowd + sets)
+        new, _ = jax.jit(lambda s: people_step(s.people, s.target, s.discs, far, jnp.zeros(2), p.physics,
+                                               e.static))(st)
         return np.asarray(new.vel[j])
 
-    v0 = walker_vel(params)
+    v0 = walker_vel()
     assert float(v0 @ np.asarray(gdir[j])) < -0.4
-    np.testing.assert_array_equal(walker_vel(_with_sim(params, target_backward_max_mps=0.0)), v0)
-    assert float(walker_vel(_with_sim(params, backward_max_mps=0.0)) @ np.asarray(gdir[j])) > -1e-6
+    np.testing.assert_allclose(walker_vel("people.target_backward_max_mps=0.0"), v0, atol=1e-7)
+    assert float(walker_vel("people.backward_max_mps=0.0") @ np.asarray(gdir[j])) > -1e-6

@@ -399,7 +399,7 @@ def test_training_dynamics_differences_name_the_fields(tmp_path):
                                                   "env.designated_route=false"]), tmp_path / "config.yaml")
     cfg = protocol_config("geometric")
     assert training_dynamics_differences(str(tmp_path), cfg) == [
-        "people.target_backward_max_mps=0.0 (protocol: 10.0)"]
+        "people.target_backward_max_mps=0.0 (protocol: None)"]
     same = protocol_config("geometric", overrides=("people.target_backward_max_mps=0.0",))
     assert training_dynamics_differences(str(tmp_path), same) == []
     assert training_dynamics_differences("geometric", cfg) == []
