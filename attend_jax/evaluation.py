@@ -389,7 +389,7 @@ def protocol_config(policy: str, config: str | None = None, scenario: str | None
                     overrides: tuple[str, ...] = ()) -> Config:
     """The config of a protocol run.  Config file: ``config``, else ``configs/<policy.json user_state>.yaml``
     for an exported policy, else ``configs/walk.yaml``; ``scenario`` overrides ``env.user_state``.  An
-    exported policy sets ``obs.kind`` / ``obs.resolution`` / ``obs.window_m`` / ``obs.ego_motion`` and the
+    exported policy sets ``obs.kind`` / ``obs.resolution`` / ``obs.window_m`` / ``obs.t_pred_s`` / ``obs.ego_motion`` and the
     controller's ``robot.acc_v_max`` / ``acc_w_max`` (``action.acc_limits``) from its policy.json; the
     geometric attendant, which ignores the observation, gets ``obs.kind=lid`` (the cheapest; observations
     do not change the episodes)."""
@@ -409,6 +409,8 @@ def protocol_config(policy: str, config: str | None = None, scenario: str | None
             sets.append(f"obs.resolution={inp['resolution']}")
         if inp.get("window_m"):
             sets.append(f"obs.window_m={float(inp['window_m'])}")
+        if inp.get("t_pred_s"):  # the capsules' horizon the policy was trained with
+            sets.append(f"obs.t_pred_s={float(inp['t_pred_s'])}")
         ego = inp.get("ego_motion")
         if ego:
             sets += ["obs.ego_motion=true", f"obs.ego_mark_m={float(ego['mark_m'])}",

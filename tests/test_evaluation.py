@@ -145,6 +145,15 @@ def test_protocol_config_from_policy_json(tmp_path):
         {"input": {"obs_kind": "lm", "shape": [3, 38, 38], "resolution": 38, "window_m": 2.5}, "user_state": "talk"}))
     cfg = protocol_config(str(tmp_path))
     assert (cfg.env.user_state, cfg.obs.kind, cfg.obs.resolution) == ("talk", "lm", 38)
+    assert (cfg.obs.window_m, cfg.obs.t_pred_s) == (2.5, 1.0)
+    # the map's window and the capsules' horizon come from the policy (the numpy runtime reads them too)
+    (tmp_path / "policy.json").write_text(json.dumps(
+        {"input": {"obs_kind": "ldm", "shape": [3, 50, 50], "resolution": 50, "window_m": 4.0, "t_pred_s": 2.0},
+         "user_state": "walk"}))
+    cfg = protocol_config(str(tmp_path))
+    assert (cfg.obs.window_m, cfg.obs.t_pred_s) == (4.0, 2.0)
+    (tmp_path / "policy.json").write_text(json.dumps(
+        {"input": {"obs_kind": "lm", "shape": [3, 38, 38], "resolution": 38, "window_m": 2.5}, "user_state": "talk"}))
     assert protocol_config(str(tmp_path), scenario="sit").env.user_state == "sit"
     assert protocol_config("geometric").env.user_state == "walk"
     with pytest.raises(FileNotFoundError):
