@@ -389,8 +389,8 @@ def protocol_config(policy: str, config: str | None = None, scenario: str | None
                     overrides: tuple[str, ...] = ()) -> Config:
     """The config of a protocol run.  Config file: ``config``, else ``configs/<policy.json user_state>.yaml``
     for an exported policy, else ``configs/walk.yaml``; ``scenario`` overrides ``env.user_state``.  An
-    exported policy sets ``obs.kind`` / ``obs.resolution`` / ``obs.window_m`` / ``obs.t_pred_s`` / ``obs.ego_motion`` and the
-    controller's ``robot.acc_v_max`` / ``acc_w_max`` (``action.acc_limits``) from its policy.json; the
+    exported policy sets ``obs.kind`` / ``obs.resolution`` / ``obs.window_m`` / ``obs.t_pred_s`` /
+    ``obs.ego_motion`` and the controller's ``robot.acc_v_max`` / ``acc_w_max`` (``action.acc_limits``) from its policy.json; the
     geometric attendant, which ignores the observation, gets ``obs.kind=lid`` (the cheapest; observations
     do not change the episodes)."""
     # SPEC "Evaluation protocol": the target walks the world's designated route
@@ -425,7 +425,7 @@ def protocol_config(policy: str, config: str | None = None, scenario: str | None
     return load_config(cfg_path, sets)
 
 
-#: episode fields that training and the protocol set differently by design (world, route, time limit)
+#: episode fields that training and the protocol set differently by design (the worlds and the route)
 _TRAINING_ONLY = {("env", "world"), ("env", "test_world"), ("env", "designated_route")}
 
 

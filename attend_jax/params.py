@@ -124,7 +124,6 @@ class SimParams:
             height_mean=f(p.height_mean), height_std=f(p.height_std),
             seated_height_mean=f(p.seated_height_mean), seated_height_std=f(p.seated_height_std),
             frac_standing=f(p.frac_standing), frac_talking=f(p.frac_talking), waypoint_tol_m=f(p.waypoint_tol_m),
-
             seat_arrive_m=f(s.seat_arrive_m), talk_arrive_m=f(s.talk_arrive_m),
             stand_min_s=f(s.stand_min_s), stand_max_s=f(s.stand_max_s), sit_min_s=f(s.sit_min_s),
             sit_max_s=f(s.sit_max_s), talk_min_s=f(s.talk_min_s), talk_max_s=f(s.talk_max_s),
