@@ -390,9 +390,9 @@ def protocol_config(policy: str, config: str | None = None, scenario: str | None
     """The config of a protocol run.  Config file: ``config``, else ``configs/<policy.json user_state>.yaml``
     for an exported policy, else ``configs/walk.yaml``; ``scenario`` overrides ``env.user_state``.  An
     exported policy sets ``obs.kind`` / ``obs.resolution`` / ``obs.window_m`` / ``obs.t_pred_s`` /
-    ``obs.ego_motion`` and the controller's ``robot.acc_v_max`` / ``acc_w_max`` (``action.acc_limits``) from its policy.json; the
-    geometric attendant, which ignores the observation, gets ``obs.kind=lid`` (the cheapest; observations
-    do not change the episodes)."""
+    ``obs.ego_motion`` and the controller's ``robot.acc_v_max`` / ``acc_w_max`` (``action.acc_limits``) from
+    its policy.json; the geometric attendant, which ignores the observation, gets ``obs.kind=lid`` (the
+    cheapest; observations do not change the episodes)."""
     # SPEC "Evaluation protocol": the target walks the world's designated route
     sets = ["env.designated_route=true", *overrides]
     if policy in BASELINES:
