@@ -60,7 +60,8 @@ def main() -> None:
         for kind, rows in ctx["target"].items():
             where = ", ".join(f"{r['case']}@({r['end_xy'][0]:.1f},{r['end_xy'][1]:.1f})" for r in rows if "end_xy" in r)
             print(f"  target {kind}: {len(rows)}  {where}")
-        print(f"target walked backwards in {back['cases']} cases (median peak {back['peak_mps_median']} m/s): ends "
+        peak = "-" if back["peak_mps_median"] is None else f"{back['peak_mps_median']:.2f}"
+        print(f"target walked backwards in {back['cases']} cases (median peak {peak} m/s): ends "
               f"{ {k: v for k, v in back['ends_with'].items() if v} }; the others: "
               f"{ {k: v for k, v in back['ends_without'].items() if v} }")
 
