@@ -50,7 +50,7 @@ import jax.numpy as jnp
 from attend_jax.baselines import preferred_offsets
 from attend_jax.config import DWAConfig
 from attend_jax.params import EnvStatic
-from attend_jax.robot import unicycle_step, wrap_angle
+from attend_jax.robot import to_body_frame, unicycle_step, wrap_angle
 from attend_jax.scenarios import PH_WALK
 from attend_jax.types import EnvState, TargetState
 
@@ -218,10 +218,7 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
     # frame), are the only ones the cost avoids; 0 = everybody (the default)
     seen = ppl.active
     if p.sense_window_m > 0.0:  # static: the default's program is unchanged
-        rel = ppl.pos - pose[:2]
-        cyaw, syaw = jnp.cos(pose[2]), jnp.sin(pose[2])
-        in_sq = jnp.maximum(jnp.abs(cyaw * rel[:, 0] + syaw * rel[:, 1]),
-                            jnp.abs(-syaw * rel[:, 0] + cyaw * rel[:, 1])) <= 0.5 * p.sense_window_m
+        in_sq = jnp.max(jnp.abs(to_body_frame(ppl.pos, pose)), axis=-1) <= 0.5 * p.sense_window_m
         seen = seen & (is_t | in_sq)
     dp = jnp.where(seen, dp, 1e3)
     # walls and static discs

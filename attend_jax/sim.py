@@ -261,9 +261,8 @@ def people_step(people: PeopleState, target: TargetState, discs: jax.Array, robo
     caps = (static.backward_max_mps, static.target_backward_max_mps)
     if any(c is not None for c in caps):  # static: without a cap the step is the plain program
         # people.(target_)backward_max_mps: a walking person moves against its desired direction at most this fast
-        inf = float("inf")
-        crowd_cap = inf if caps[0] is None else caps[0]
-        target_cap = min(crowd_cap, inf if caps[1] is None else caps[1])
+        crowd_cap = float("inf") if caps[0] is None else caps[0]
+        target_cap = min(c for c in caps if c is not None)  # the lower of the two applies to the target
         along = jnp.sum(vel * gdir, axis=-1)
         back_max = jnp.where(slot0, target_cap, crowd_cap)
         excess = jnp.minimum(along + back_max, 0.0)  # < 0: backwards faster than allowed

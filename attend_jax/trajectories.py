@@ -29,7 +29,8 @@ def protocol_trajectories(policy: str, cfg: Config, cases: Sequence[int], world:
                           max_steps: int | None = None) -> list[dict[str, Any]]:
     """Replay protocol ``cases`` for ``policy``.  Returns one dict per case: ``robot`` (T, 3) poses [m, rad],
     ``target`` (T, 2) positions [m], ``others`` (T, P-1, 2) with NaN for inactive slots, ``user_state`` (T,)
-    int, ``waypoint_idx`` (T,) int, the index into ``plan`` (W, 2) [m] of the waypoint the target heads for, ``end`` (one of :data:`ENDS`, or ``unfinished``), ``collision_with`` (a name in
+    int, ``waypoint_idx`` (T,) int, the index into ``plan`` (W, 2) [m] of the waypoint the target heads for,
+    ``end`` (one of :data:`ENDS`, or ``unfinished``), ``collision_with`` (a name in
     :data:`attend_jax.evaluation.COLLISION_KINDS` when the case ended in a collision, else ``None``), ``steps``
     and ``dt`` [s].  Row 0 is the reset state."""
     proto = get_protocol(policy, cfg, world, max_steps)
