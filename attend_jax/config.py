@@ -284,6 +284,11 @@ class DWAConfig:
     # frame), as a student's local map shows them (obs.window_m); 0 = everybody in the world (the default).
     # A measure of what the map's range costs, not a teacher setting
     sense_window_m: float = 0.0
+    # static (with model_predict): whose crowd-model prediction the teacher keeps.  "all" (the default);
+    # "target": the user is predicted by the crowd model (its route and scenario known) and the others by
+    # predict_people_tracks (no goals); "others": the reverse.  A measure of which intentions the teacher's
+    # lead over its students rests on, not a teacher setting
+    model_slots: str = "all"
     lead_steps: int = 3  # static: periods, lead_s for model_predict
     # static (with plan_aware): where the side spot is blocked by a wall or a static disc (a robot disc
     # there would keep less than spot_clear_m), take the other side, else fall in behind_m behind the target

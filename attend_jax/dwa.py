@@ -293,3 +293,13 @@ def predict_people_tracks(state: EnvState, phys: PhysicsParams, static: EnvStati
 
     _, (pos, vel) = jax.lax.scan(body, (ppl.pos, ppl.vel, state.robot.pose), None, length=steps)
     return pos, vel
+
+
+def mix_predictions(model: tuple[jax.Array, jax.Array], tracks: tuple[jax.Array, jax.Array], keep: str
+                    ) -> tuple[jax.Array, jax.Array]:
+    """Positions and velocities (steps, P, 2) taken from the crowd model's prediction ``model``
+    (:func:`predict_people`) for the slots ``keep`` names and from ``tracks`` (:func:`predict_people_tracks`)
+    for the rest: ``"target"`` keeps slot 0 (the user), ``"others"`` every other slot (``dwa.model_slots``)."""
+    slot0 = jnp.arange(model[0].shape[1]) == 0
+    use_model = slot0 if keep == "target" else ~slot0
+    return tuple(jnp.where(use_model[None, :, None], m, t) for m, t in zip(model, tracks))

@@ -155,6 +155,10 @@ class AttendEnv:
             n_pred = d.horizon_steps + d.lead_steps
             pred = (predict_people(state, ph, self.static, n_pred) if d.model_predict
                     else predict_people_tracks(state, ph, self.static, n_pred) if d.sf_predict else None)
+            if d.model_predict and d.model_slots != "all":  # static: dwa.model_slots, a diagnostic
+                from attend_jax.dwa import mix_predictions
+
+                pred = mix_predictions(pred, predict_people_tracks(state, ph, self.static, n_pred), d.model_slots)
             return dwa_action(state, us, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
                               w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.lost_window_m, rw.acc_t_thresh,
                               rw.acc_r_thresh, p=d, goal_velocity=kind == "dwa_goal", pred=pred)

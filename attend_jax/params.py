@@ -15,6 +15,9 @@ from flax import struct
 
 from attend_jax.config import Config
 
+#: values of dwa.model_slots (attend_jax.dwa.mix_predictions)
+DWA_MODEL_SLOTS = ("all", "target", "others")
+
 #: default time limits per scenario [s] (SPEC "Episode ends"), used when env.time_limit_s is 0
 DEFAULT_TIME_LIMIT_S = {"walk": 90.0, "combined": 90.0, "stand": 45.0, "sit": 45.0, "talk": 45.0}
 
@@ -178,6 +181,8 @@ def check_config(cfg: Config) -> None:
     for key, lowest in (("horizon_steps", 1), ("lead_steps", 0)):
         if getattr(d, key) < lowest:
             raise ConfigError(f"dwa.{key}: must be >= {lowest} periods, got {getattr(d, key)}")
+    if d.model_slots not in DWA_MODEL_SLOTS:
+        raise ConfigError(f"dwa.model_slots: must be one of {' | '.join(DWA_MODEL_SLOTS)}, got {d.model_slots!r}")
     for key in ("acc_v", "acc_w"):
         if getattr(d, key) <= 0.0:
             raise ConfigError(f"dwa.{key}: must be > 0, got {getattr(d, key)}")
