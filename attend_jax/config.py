@@ -186,6 +186,13 @@ class ObsConfig:
     ego_motion: bool = False
     ego_mark_m: float = 0.1  # m, half-width of the ego-motion trace
     ego_segments: int = 5  # static: straight pieces approximating the trace's arc
+    # static, LDM only: one more channel, the user's route ahead: the distance from each cell to the path from
+    # the detected user through its remaining waypoints (its plan, as a robot told the user's route would
+    # know it), cut route_hint_m along the path, over window_m and capped at sqrt(2) like the LDM channels
+    # (attend_jax.maps.route_field).  Analytic, so the route beyond the window still shapes the field inside
+    # it.  Privileged beyond the paper, whose robot does not know where its user walks
+    route_hint: bool = False
+    route_hint_m: float = 3.0  # m, path length of the route drawn, from the user on
 
 
 @dataclass(frozen=True)

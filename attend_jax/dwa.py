@@ -302,4 +302,4 @@ def mix_predictions(model: tuple[jax.Array, jax.Array], tracks: tuple[jax.Array,
     for the rest: ``"target"`` keeps slot 0 (the user), ``"others"`` every other slot (``dwa.model_slots``)."""
     slot0 = jnp.arange(model[0].shape[1]) == 0
     use_model = slot0 if keep == "target" else ~slot0
-    return tuple(jnp.where(use_model[None, :, None], m, t) for m, t in zip(model, tracks))
+    return tuple(jnp.where(use_model[None, :, None], m, t) for m, t in zip(model, tracks, strict=True))

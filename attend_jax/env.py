@@ -101,7 +101,7 @@ class AttendEnv:
         self.action_size = 2
         self.observation_shape = observations.observation_shape(
             static.obs_kind, static.resolution, static.n_beams, static.k_others, static.oi_height,
-            static.oi_width, static.ego_motion)
+            static.oi_width, static.ego_motion, static.route_hint)
 
     # -- pieces --------------------------------------------------------------------------------------------
     def observe(self, state: EnvState, sensing: Sensing, params: EnvParams) -> jax.Array:
@@ -118,11 +118,16 @@ class AttendEnv:
             others_pos=rel[1:], others_vel=relv[1:], others_valid=det.valid[1:], robot_cmd=state.robot.cmd,
         )
         ego = (params.physics.robot.radius, s.ego_mark_m, s.ego_segments) if s.ego_motion else None
+        if s.route_hint:  # static: the user's remaining plan waypoints, in order, robot frame
+            tgt = state.target
+            k = tgt.idx + jnp.arange(tgt.plan.shape[0])
+            inputs = inputs.replace(route_xy=to_body_frame(tgt.plan[jnp.clip(k, 0, tgt.plan.shape[0] - 1)], pose),
+                                    route_valid=k < tgt.plan_len)
         return observations.build_observation(
             s.obs_kind, inputs, resolution=s.resolution, window_m=sp.window_m, t_pred_s=sp.t_pred_s,
             person_radius=sp.person_radius, max_range=sp.lidar_max_range, k_others=s.k_others,
             oi_height=s.oi_height, oi_width=s.oi_width, oi_camera_height_m=sp.oi_camera_height_m,
-            oi_vfov_deg=sp.oi_vfov_deg, ego=ego)
+            oi_vfov_deg=sp.oi_vfov_deg, ego=ego, route_m=s.route_hint_m if s.route_hint else None)
 
     def reward_terms(self, state: EnvState, collision: jax.Array, lost: jax.Array,
                      params: EnvParams) -> dict[str, jax.Array]:

@@ -390,7 +390,7 @@ def protocol_config(policy: str, config: str | None = None, scenario: str | None
     """The config of a protocol run.  Config file: ``config``, else ``configs/<policy.json user_state>.yaml``
     for an exported policy, else ``configs/walk.yaml``; ``scenario`` overrides ``env.user_state``.  An
     exported policy sets ``obs.kind`` / ``obs.resolution`` / ``obs.window_m`` / ``obs.t_pred_s`` /
-    ``obs.ego_motion`` and the controller's ``robot.acc_v_max`` / ``acc_w_max`` (``action.acc_limits``) from
+    ``obs.ego_motion`` / ``obs.route_hint`` and the controller's ``robot.acc_v_max`` / ``acc_w_max`` (``action.acc_limits``) from
     its policy.json; the geometric attendant, which ignores the observation, gets ``obs.kind=lid`` (the
     cheapest; observations do not change the episodes)."""
     # SPEC "Evaluation protocol": the target walks the world's designated route
@@ -415,6 +415,9 @@ def protocol_config(policy: str, config: str | None = None, scenario: str | None
         if ego:
             sets += ["obs.ego_motion=true", f"obs.ego_mark_m={float(ego['mark_m'])}",
                      f"obs.ego_segments={int(ego['segments'])}"]
+        route = inp.get("route_hint")
+        if route:
+            sets += ["obs.route_hint=true", f"obs.route_hint_m={float(route['length_m'])}"]
         acc = meta.get("action", {}).get("acc_limits")
         if acc:  # the controller the policy was trained behind (it outputs goal velocities for it)
             sets += [f"robot.acc_v_max={float(acc[0])}", f"robot.acc_w_max={float(acc[1])}"]

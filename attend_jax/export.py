@@ -125,6 +125,7 @@ def export_policy(
     arrays = _flatten(actor_params)
     npz = out / "policy.npz"
     np.savez(npz, **arrays)
+    route = bool(getattr(cfg.obs, "route_hint", False)) and obs_kind == "ldm"
     meta = {
         "format_version": FORMAT_VERSION,
         "network": getattr(cfg.train, "network", None),
@@ -141,7 +142,10 @@ def export_policy(
             # obs.ego_motion: channel 3 is the robot's own motion at the command it executes
             "ego_motion": ({"front_m": cfg.robot.radius, "mark_m": cfg.obs.ego_mark_m,
                             "segments": cfg.obs.ego_segments, "t_pred_s": cfg.obs.t_pred_s}
-                           if len(obs_shape) == 3 and obs_shape[0] == 4 else None),
+                           if len(obs_shape) == 3 and obs_shape[0] - int(route) == 4 else None),
+            # obs.route_hint: the last channel is the distance to the user's route ahead, cut at length_m
+            # along the path (the runtime needs the route's waypoints, robot frame)
+            "route_hint": {"length_m": cfg.obs.route_hint_m} if route else None,
         },
         "layers": layer_table(spec, tuple(obs_shape)),
         "action": {

@@ -364,6 +364,44 @@ def ego_motion_map(cmd: jax.Array, resolution: int, window_m: float, t_pred_s: f
     return capsule_union(pts[:-1], seg_vel, jnp.ones((segments,), bool), resolution, window_m, t_pred_s, mark_m)
 
 
+def route_segments(start: jax.Array, start_valid: jax.Array, pts: jax.Array, valid: jax.Array, length_m: float
+                   ) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """The user's route ahead as ``M`` segments, cut at ``length_m`` along the path (``obs.route_hint``).
+
+    Args:
+      start: (2,) m, where the route starts (the detected target); start_valid: () bool.
+      pts: (M, 2) m, the remaining waypoints in order, robot frame; valid: (M,) bool, a prefix of True.
+      length_m: m, path length kept from the first node on.
+
+    Returns:
+      ``(a, b, seg_valid)``: (M, 2), (M, 2), (M,) bool; segment j runs from node j to node j + 1 of
+      ``[start, pts...]`` (an undetected start is replaced by the first waypoint: a zero-length segment).
+    """
+    first = jnp.where(start_valid, start, pts[0])
+    nodes = jnp.concatenate([first[None], pts], axis=0)  # (M + 1, 2)
+    a, b = nodes[:-1], nodes[1:]
+    seg_valid = valid & (start_valid | valid[0])
+    length = jnp.where(seg_valid, jnp.linalg.norm(b - a, axis=-1), 0.0)
+    before = jnp.cumsum(length) - length  # path length up to each segment's start
+    keep = seg_valid & (before < length_m)
+    frac = jnp.clip((length_m - before) / jnp.maximum(length, 1e-6), 0.0, 1.0)
+    return a, a + frac[:, None] * (b - a), keep
+
+
+def route_field(a: jax.Array, b: jax.Array, seg_valid: jax.Array, resolution: int, window_m: float) -> jax.Array:
+    """(N, N) float32 in [0, sqrt(2)]: the distance from each cell centre to the nearest valid segment
+    ``a -> b`` (robot frame, m), over ``window_m``, capped at sqrt(2) like an LDM channel (sqrt(2) everywhere
+    without a segment).  Analytic, so a route that runs outside the window still shapes the field inside it:
+    the LDM channel of ``obs.route_hint``."""
+    cx, cy = cell_centres(resolution, window_m)
+    q = jnp.stack(jnp.broadcast_arrays(cx, cy), axis=-1)[:, :, None, :]  # (N, N, 1, 2)
+    ab = b - a
+    u = jnp.clip(jnp.sum((q - a) * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-12), 0.0, 1.0)  # (N, N, M)
+    d = jnp.linalg.norm(q - a - u[..., None] * ab, axis=-1)
+    d = jnp.min(jnp.where(seg_valid, d, jnp.inf), axis=-1) / jnp.float32(window_m)
+    return jnp.minimum(d, jnp.float32(math.sqrt(2.0)))
+
+
 def ldm(maps: jax.Array) -> jax.Array:
     """Local distance maps (LDM) from the binary maps.
 

@@ -16,7 +16,9 @@ kind        shape                                 values
 ==========  ====================================  ==========================================================
 
 With ``obs.ego_motion`` the map kinds carry a 4th channel, (4, N, N): the robot's own motion at its current
-command (:func:`attend_jax.maps.ego_motion_map`), binary for LM, distance-transformed for LDM.
+command (:func:`attend_jax.maps.ego_motion_map`), binary for LM, distance-transformed for LDM.  With
+``obs.route_hint`` LDM carries one more (last) channel: the distance to the user's route ahead
+(:func:`attend_jax.maps.route_field`).
 
 OI rendering (a panoramic camera at ``oi_camera_height_m`` above the floor)
 --------------------------------------------------------------------------
@@ -58,15 +60,18 @@ class ObsInputs:
     others_vel: jax.Array  # (K_all, 2) m/s
     others_valid: jax.Array  # (K_all,) bool
     robot_cmd: jax.Array | None = None  # (2,) m/s, rad/s, the command the robot is executing (ego motion)
+    route_xy: jax.Array | None = None  # (M, 2) m, the user's remaining waypoints in order (obs.route_hint)
+    route_valid: jax.Array | None = None  # (M,) bool, a prefix of True
 
 
 def observation_shape(
     kind: str, resolution: int, n_beams: int, k_others: int, oi_height: int, oi_width: int,
-    ego_motion: bool = False,
+    ego_motion: bool = False, route_hint: bool = False,
 ) -> tuple[int, ...]:
-    """Static shape of one env's observation of ``kind`` (``ego_motion``: LDM / LM with a 4th channel)."""
+    """Static shape of one env's observation of ``kind`` (``ego_motion``: LDM / LM with a 4th channel;
+    ``route_hint``: LDM with one more, after it)."""
     if kind in ("ldm", "lm"):
-        return (4 if ego_motion else 3, resolution, resolution)
+        return (3 + int(ego_motion) + int(route_hint and kind == "ldm"), resolution, resolution)
     if kind == "lid":
         return (n_beams + 4 + 4 * k_others,)
     if kind == "oi":
@@ -112,11 +117,16 @@ def lm_observation(
 
 def ldm_observation(
     inp: ObsInputs, resolution: int, window_m: float = 2.5, t_pred_s: float = 1.0, person_radius: float = 0.25,
-    ego: Ego = None,
+    ego: Ego = None, route_m: float | None = None,
 ) -> jax.Array:
     """LDM: (3, N, N) float32 in [0, sqrt(2)], exact EDT / N of each local map, empty channel = sqrt(2)
-    (4 channels with ``ego``: the robot's own motion, :func:`attend_jax.maps.ego_motion_map`)."""
-    return maps_lib.ldm(_maps(inp, resolution, window_m, t_pred_s, person_radius, ego))
+    (4 channels with ``ego``: the robot's own motion, :func:`attend_jax.maps.ego_motion_map`; one more with
+    ``route_m``: the user's route ahead cut at ``route_m`` metres, :func:`attend_jax.maps.route_field`)."""
+    out = maps_lib.ldm(_maps(inp, resolution, window_m, t_pred_s, person_radius, ego))
+    if route_m is None:
+        return out
+    a, b, ok = maps_lib.route_segments(inp.target_pos, inp.target_valid, inp.route_xy, inp.route_valid, route_m)
+    return jnp.concatenate([out, maps_lib.route_field(a, b, ok, resolution, window_m)[None]], axis=0)
 
 
 def _track_features(pos: jax.Array, vel: jax.Array, valid: jax.Array, pos_scale_m, vel_scale_mps) -> jax.Array:
@@ -190,13 +200,15 @@ def build_observation(
     pos_scale_m: float = 5.0,
     vel_scale_mps: float = 2.0,
     ego: Ego = None,
+    route_m: float | None = None,
 ) -> jax.Array:
     """Dispatch on the static ``kind``; shape ``observation_shape(kind, ...)``.  The arguments mirror
     ``ObsConfig`` (resolution, k_others, oi_*, window_m, t_pred_s), ``LidarConfig.max_range`` and
     ``PeopleConfig.radius``; ``ego`` (static) adds the own-motion channel to LDM / LM (``obs.ego_motion``,
-    from ``inputs.robot_cmd``)."""
+    from ``inputs.robot_cmd``), ``route_m`` (static) the user's-route channel to LDM (``obs.route_hint``,
+    from ``inputs.route_xy``)."""
     if kind == "ldm":
-        return ldm_observation(inputs, resolution, window_m, t_pred_s, person_radius, ego)
+        return ldm_observation(inputs, resolution, window_m, t_pred_s, person_radius, ego, route_m)
     if kind == "lm":
         return lm_observation(inputs, resolution, window_m, t_pred_s, person_radius, ego)
     if kind == "lid":

@@ -40,6 +40,8 @@ class EnvStatic:
     ego_motion: bool = False  # obs.ego_motion: LDM / LM carry the robot's own-motion channel
     ego_mark_m: float = 0.1  # m, obs.ego_mark_m
     ego_segments: int = 5  # obs.ego_segments
+    route_hint: bool = False  # obs.route_hint: LDM carries the user's-route channel (after the ego channel)
+    route_hint_m: float = 3.0  # m, obs.route_hint_m
     #: robot physics + LIDAR backend (``sim.backend``): "kinematic" = exact unicycle, disc-overlap collision and
     #: the analytic raycast; "mjx" = MuJoCo MJX rigid body, contacts and ``mjx.ray`` (the compiled model is not
     #: part of this hashable record: :class:`attend_jax.env.AttendEnv` holds it and passes it to the sim).
@@ -57,7 +59,8 @@ class EnvStatic:
             perception=cfg.perception.enabled, obs_kind=cfg.obs.kind, resolution=cfg.obs.resolution,
             k_others=cfg.obs.k_others, oi_height=cfg.obs.oi_height, oi_width=cfg.obs.oi_width,
             plan_len=cfg.env.max_route_points + 4, backend=cfg.sim.backend, ego_motion=cfg.obs.ego_motion,
-            ego_mark_m=cfg.obs.ego_mark_m, ego_segments=cfg.obs.ego_segments,
+            ego_mark_m=cfg.obs.ego_mark_m, ego_segments=cfg.obs.ego_segments, route_hint=cfg.obs.route_hint,
+            route_hint_m=cfg.obs.route_hint_m,
             reward_by_state=cfg.reward.by_true_state, backward_max_mps=cfg.people.backward_max_mps,
             target_backward_max_mps=cfg.people.target_backward_max_mps,
         )
@@ -171,6 +174,10 @@ def check_config(cfg: Config) -> None:
         raise ConfigError("robot.v_max/w_max: must be > 0")
     if cfg.obs.window_m <= 0:
         raise ConfigError(f"obs.window_m: must be > 0 m, got {cfg.obs.window_m}")
+    if cfg.obs.route_hint and cfg.obs.kind != "ldm":
+        raise ConfigError(f"obs.route_hint: needs obs.kind=ldm (the route is a distance channel), got {cfg.obs.kind}")
+    if cfg.obs.route_hint_m <= 0:
+        raise ConfigError(f"obs.route_hint_m: must be > 0 m, got {cfg.obs.route_hint_m}")
     if cfg.env.lost_window_m <= 0:
         raise ConfigError(f"env.lost_window_m: must be > 0 m, got {cfg.env.lost_window_m}")
     d = cfg.dwa

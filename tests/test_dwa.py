@@ -238,7 +238,7 @@ def test_model_slots_take_each_person_from_the_named_prediction(keep: str) -> No
     assert float(jnp.abs(mp[0][:, 1:] - tp[0][:, 1:]).max()) > 1e-3  # and the others'
     mine, theirs = (slice(0, 1), slice(1, None)) if keep == "target" else (slice(1, None), slice(0, 1))
     mixed = tuple(jnp.zeros_like(m).at[:, mine].set(m[:, mine]).at[:, theirs].set(t[:, theirs])
-                  for m, t in zip(mp, tp))
+                  for m, t in zip(mp, tp, strict=True))
     a = dwa_action(st, st.target.user_state, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
                    w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.lost_window_m, rw.acc_t_thresh, rw.acc_r_thresh,
                    p=d, pred=mixed)

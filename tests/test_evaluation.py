@@ -166,6 +166,12 @@ def test_protocol_config_from_policy_json(tmp_path):
     cfg = protocol_config(str(tmp_path))
     assert (cfg.obs.ego_motion, cfg.obs.ego_mark_m, cfg.obs.ego_segments) == (True, 0.08, 4)
     assert (cfg.robot.acc_v_max, cfg.robot.acc_w_max) == (1.5, 3.0)
+    # a route-channel policy gets the route channel of its length
+    (tmp_path / "policy.json").write_text(json.dumps(
+        {"input": {"obs_kind": "ldm", "shape": [4, 50, 50], "resolution": 50, "window_m": 2.5,
+                   "route_hint": {"length_m": 2.0}}, "user_state": "walk"}))
+    cfg = protocol_config(str(tmp_path))
+    assert (cfg.obs.route_hint, cfg.obs.route_hint_m, cfg.obs.ego_motion) == (True, 2.0, False)
 
 
 # -- short protocol runs ---------------------------------------------------------------------------------------

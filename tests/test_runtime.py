@@ -24,9 +24,10 @@ N_BEAMS = 720
 
 
 def make_policy(out: Path, state: str, kind: str = "ldm", resolution: int = 50, seed: int = 0,
-                channels: int = 3, window_m: float = 2.5, t_pred_s: float = 1.0) -> None:
+                channels: int = 3, window_m: float = 2.5, t_pred_s: float = 1.0, route_m: float = 0.0) -> None:
     """A random pool + MLP policy written with the production exporter (numpy params, no JAX); ``channels``
-    4 = a map input with the ego-motion channel (obs.ego_motion)."""
+    4 = a map input with the ego-motion channel (obs.ego_motion), or with ``route_m`` > 0 the route channel
+    (obs.route_hint, the last one)."""
     shape = (channels, resolution, resolution) if kind != "lid" else (N_BEAMS + 4 + 20,)
     spec = SimpleNamespace(
         trunk=({"kind": "pool", "factor": 5}, {"kind": "flatten"}, {"kind": "dense", "features": 16})
@@ -42,7 +43,8 @@ def make_policy(out: Path, state: str, kind: str = "ldm", resolution: int = 50, 
     }}
     cfg = SimpleNamespace(train=SimpleNamespace(network="test"),
                           obs=SimpleNamespace(resolution=resolution, window_m=window_m, ego_mark_m=0.1,
-                                              ego_segments=5, t_pred_s=t_pred_s),
+                                              ego_segments=5, t_pred_s=t_pred_s, route_hint=route_m > 0,
+                                              route_hint_m=route_m),
                           robot=SimpleNamespace(v_max=1.2, w_max=math.pi / 2, radius=0.3),
                           env=SimpleNamespace(user_state=state))
     assert layer_table(spec, shape)[-1]["type"] == "dense"
@@ -189,6 +191,40 @@ def test_ego_policy_sees_the_command_it_is_executing(tmp_path):
     assert obs.shape == (4, 50, 50) and abs(cmds[1][0]) > 1e-3
     req = PolicyRunner.load(tmp_path / "walk").command(obs)
     np.testing.assert_allclose(info["requested"], req, atol=1e-5 * 1.6)
+
+
+def test_route_policy_needs_the_route_and_sees_it(tmp_path):
+    """A route-channel (obs.route_hint) policy: without ``route`` the step stops with a reason; with it the
+    runtime's last channel is the JAX route field of those waypoints, and the decision uses it."""
+    import jax
+    import jax.numpy as jnp
+
+    from attend_jax import observations as obs_jax
+
+    make_policy(tmp_path / "walk", "walk", channels=4, route_m=3.0)
+    rt = AttendantRuntime.load(tmp_path, RuntimeConfig(temporal=False))
+    runner = rt.state_policy[UserState.WALKING]
+    assert runner.route == {"length_m": 3.0} and runner.ego is None
+    assert rt.state_obs[UserState.WALKING].route_hint_m == 3.0
+    scan, tr = wall_scan(2.0), tracks(target_vel=(0.8, 0.1))
+    route = np.array([[1.6, 1.2], [1.6, -2.0]])
+    _, _, info = rt.step(scan, tr, 7, 0.0)
+    assert info["reason"] == "route_missing" and info["stop"]
+    _, _, info = rt.step(scan, tr, 7, 0.1, route=[[1.0, np.nan]])
+    assert info["reason"] == "route_malformed"
+    _, _, info = rt.step(scan, tr, 7, 0.2, route=route)
+    assert info["reason"] is None and info["policy"] == "walk"
+    inp = _jax_inputs(scan, tr).replace(route_xy=jnp.asarray(route, jnp.float32), route_valid=jnp.ones(2, bool))
+    obs = np.asarray(jax.jit(lambda x: obs_jax.build_observation("ldm", x, resolution=50, route_m=3.0))(inp))
+    assert obs.shape == (4, 50, 50)
+    np.testing.assert_allclose(info["requested"], runner.command(obs), atol=1e-5 * 1.6)
+    # another route gives another observation (the channel is read)
+    _, _, other = rt.step(scan, tr, 7, 0.3, route=route * [1.0, -1.0])
+    assert not np.allclose(other["requested"], info["requested"])
+    # a plain policy ignores the argument
+    make_policy(tmp_path / "plain" / "walk", "walk")
+    rt2 = AttendantRuntime.load(tmp_path / "plain", RuntimeConfig(temporal=False))
+    assert rt2.step(scan, tr, 7, 0.0)[2]["reason"] is None
 
 
 def test_map_geometry_comes_from_the_policy_manifest(tmp_path):

@@ -198,6 +198,40 @@ def ego_motion_map(cmd: np.ndarray, resolution: int, window_m: float, t_pred_s: 
                               mark_m).any(axis=0)
 
 
+def route_segments(start: np.ndarray, start_valid: bool, pts: np.ndarray, valid: np.ndarray, length_m: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(a, b, seg_valid) of the route ahead cut at ``length_m`` (numpy twin of ``maps.route_segments``)."""
+    pts = np.asarray(pts, F32).reshape(-1, 2)
+    valid = np.asarray(valid, bool).reshape(-1)
+    first = np.asarray(start, F32) if start_valid else pts[0]
+    nodes = np.concatenate([first[None], pts], axis=0)
+    a, b = nodes[:-1], nodes[1:]
+    seg_valid = valid & (bool(start_valid) | bool(valid[0]))
+    d = b - a
+    length = np.where(seg_valid, np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]), F32(0.0)).astype(F32)
+    before = (np.cumsum(length, dtype=F32) - length).astype(F32)
+    keep = seg_valid & (before < F32(length_m))
+    frac = np.clip((F32(length_m) - before) / np.maximum(length, F32(1e-6)), F32(0.0), F32(1.0)).astype(F32)
+    return a, (a + frac[:, None] * d).astype(F32), keep
+
+
+def route_field(a: np.ndarray, b: np.ndarray, seg_valid: np.ndarray, resolution: int, window_m: float
+                ) -> np.ndarray:
+    """(N, N) float32: distance to the nearest valid segment over ``window_m``, capped at sqrt(2) (numpy twin
+    of ``maps.route_field``, the ``obs.route_hint`` channel)."""
+    if not np.any(seg_valid):
+        return np.full((resolution, resolution), F32(math.sqrt(2.0)), F32)
+    a, b = np.asarray(a, F32)[seg_valid], np.asarray(b, F32)[seg_valid]
+    cx, cy = cell_centres(resolution, window_m)
+    q = np.stack(np.broadcast_arrays(cx, cy), axis=-1)[:, :, None, :]  # (N, N, 1, 2)
+    ab = b - a
+    rel = q - a
+    u = np.clip(np.sum(rel * ab, -1) / np.maximum(np.sum(ab * ab, -1), F32(1e-12)), F32(0.0), F32(1.0))
+    e = rel - u[..., None] * ab
+    d = np.sqrt(np.sum(e * e, -1)).min(axis=-1) / F32(window_m)
+    return np.minimum(d, F32(math.sqrt(2.0))).astype(F32)
+
+
 def ldm(maps: np.ndarray) -> np.ndarray:
     """(C, N, N) bool -> (C, N, N) float32 in [0, sqrt(2)]: EDT / N per channel, empty channel = sqrt(2)."""
     maps = np.asarray(maps, bool)

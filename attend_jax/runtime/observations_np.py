@@ -36,6 +36,7 @@ class ObsInputsNp:
     others_vel: np.ndarray  # (K, 2) float32 m/s
     others_valid: np.ndarray  # (K,) bool
     robot_cmd: np.ndarray | None = None  # (2,) m/s, rad/s, the command being executed (ego-motion channel)
+    route_xy: np.ndarray | None = None  # (M, 2) float32 m, the user's remaining route waypoints in order
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,7 @@ class ObsParams:
     ego_front_m: float = 0.3  # m, robot.radius: the ego-motion trace starts this far ahead (4-channel maps)
     ego_mark_m: float = 0.1  # m, obs.ego_mark_m
     ego_segments: int = 5  # obs.ego_segments
+    route_hint_m: float = 0.0  # m, obs.route_hint_m of a policy with the route channel (0 = no such channel)
 
 
 def beam_dirs(n_beams: int) -> tuple[np.ndarray, np.ndarray]:
@@ -89,8 +91,20 @@ def lm_observation(inp: ObsInputsNp, resolution: int, p: ObsParams = ObsParams()
 
 
 def ldm_observation(inp: ObsInputsNp, resolution: int, p: ObsParams = ObsParams(), ego: bool = False) -> np.ndarray:
-    """LDM: (3, N, N) float32 in [0, sqrt(2)] (4 channels with ``ego``)."""
-    return maps_np.ldm(_maps(inp, resolution, p, ego))
+    """LDM: (3, N, N) float32 in [0, sqrt(2)] (4 channels with ``ego``; one more, last, with
+    ``p.route_hint_m > 0``: the distance to the user's route ahead, from ``inp.route_xy``)."""
+    out = maps_np.ldm(_maps(inp, resolution, p, ego))
+    if p.route_hint_m <= 0.0:
+        return out
+    if inp.route_xy is None:
+        raise ValueError("this policy's input has a route channel: ObsInputsNp.route_xy is needed")
+    pts = np.asarray(inp.route_xy, F32).reshape(-1, 2)
+    if pts.shape[0] == 0:  # past the final waypoint: no route ahead, the empty channel
+        pts, valid = np.zeros((1, 2), F32), np.zeros(1, bool)
+    else:
+        valid = np.ones(pts.shape[0], bool)
+    a, b, ok = maps_np.route_segments(inp.target_pos, bool(inp.target_valid), pts, valid, p.route_hint_m)
+    return np.concatenate([out, maps_np.route_field(a, b, ok, resolution, p.window_m)[None]], axis=0)
 
 
 def _track_features(pos: np.ndarray, vel: np.ndarray, valid: np.ndarray, p: ObsParams) -> np.ndarray:
@@ -137,9 +151,10 @@ def oi_observation(inp: ObsInputsNp, oi_height: int, oi_width: int, p: ObsParams
 
 def build_observation(kind: str, inp: ObsInputsNp, shape: tuple[int, ...], p: ObsParams = ObsParams()) -> np.ndarray:
     """The observation of ``kind`` with the policy's input ``shape`` ((3, N, N), (3, H, W) or (n,); a map
-    input of 4 channels, (4, N, N), carries the ego-motion channel built from ``inp.robot_cmd``)."""
+    input with a 4th channel besides the route channel (``p.route_hint_m > 0``, LDM) carries the ego-motion
+    channel built from ``inp.robot_cmd``)."""
     if kind == "ldm":
-        return ldm_observation(inp, shape[-1], p, ego=shape[0] == 4)
+        return ldm_observation(inp, shape[-1], p, ego=shape[0] - int(p.route_hint_m > 0.0) == 4)
     if kind == "lm":
         return lm_observation(inp, shape[-1], p, ego=shape[0] == 4)
     if kind == "lid":

@@ -34,12 +34,15 @@ Inputs of ``step``
   (s, the detections' time on the scan's clock).
 * ``target_id``: the id of the attended person in ``tracks.ids``.
 * ``t``: s, the scan's time stamp (monotonic clock).
+* ``route`` (only for a policy trained with ``obs.route_hint``, whose ``policy.json`` has ``input.route_hint``):
+  (M, 2) m, the user's remaining route waypoints in order, robot frame.
 
 Reason codes in ``info["reason"]`` (None when the step was valid): ``scan_type``, ``scan_length``,
 ``scan_nonfinite``, ``scan_negative`` (see :mod:`.safety`), ``time_nonfinite``, ``time_not_increasing``
 (``t`` is not later than the previous valid step), ``tracks_malformed`` (missing keys, inconsistent shapes),
 ``tracks_stale`` (``t - stamp > max_track_age_s``) or ``tracks_future`` (``stamp - t > max_track_age_s``),
-``target_missing`` (``target_id`` not among the tracks), ``target_nonfinite``, ``command_nonfinite`` and
+``target_missing`` (``target_id`` not among the tracks), ``target_nonfinite``, ``route_missing`` /
+``route_malformed`` (a route policy without a usable ``route``), ``command_nonfinite`` and
 ``internal_error: ...`` (any exception, caught: the control loop never sees one).  Other persons' tracks
 with non-finite values are dropped (``info["dropped_tracks"]``) rather than stopping the robot.
 """
@@ -106,6 +109,7 @@ class PolicyRunner:
         self.action_scale = np.asarray(meta["action"]["action_scale"], np.float64)  # (2,) m/s, rad/s
         self.user_state: str | None = meta.get("user_state")
         self.ego: dict[str, Any] | None = meta["input"].get("ego_motion")  # the 4th map channel's geometry
+        self.route: dict[str, Any] | None = meta["input"].get("route_hint")  # the route channel's length
         acc = meta["action"].get("acc_limits")  # (m/s^2, rad/s^2) of the controller it was trained behind
         self.acc_limits: tuple[float, float] | None = None if acc is None else (float(acc[0]), float(acc[1]))
         self._ops = [self._compile(layer, arrays) for layer in meta["layers"]]
@@ -113,7 +117,8 @@ class PolicyRunner:
     def obs_params(self, base: ObsParams) -> ObsParams:
         """``base`` (the runtime config's observation parameters) with the map geometry this policy was trained
         on, where its ``policy.json`` records it: ``input.window_m``, ``input.t_pred_s`` (else the ego
-        channel's ``t_pred_s``) and the ego channel's front / mark / segments.  Manifests written before a
+        channel's ``t_pred_s``), the ego channel's front / mark / segments and the route channel's length
+        (``input.route_hint``; none = no route channel, whatever ``base`` says).  Manifests written before a
         field existed keep ``base``'s value for it."""
         inp, ego, kw = self.meta["input"], self.ego, {}
         if inp.get("window_m") is not None:
@@ -124,6 +129,7 @@ class PolicyRunner:
         if ego is not None:
             kw.update(ego_front_m=float(ego["front_m"]), ego_mark_m=float(ego["mark_m"]),
                       ego_segments=int(ego["segments"]))
+        kw["route_hint_m"] = float(self.route["length_m"]) if self.route else 0.0
         return replace(base, **kw)
 
     @classmethod
@@ -354,9 +360,12 @@ class AttendantRuntime:
         return kind, height
 
     # -- the control step ----------------------------------------------------------------------------------
-    def step(self, ranges: Any, tracks: Tracks | Mapping[str, Any], target_id: int, t: float
+    def step(self, ranges: Any, tracks: Tracks | Mapping[str, Any], target_id: int, t: float, route: Any = None
              ) -> tuple[np.ndarray, UserState | None, dict[str, Any]]:
         """One control period.  Returns ``(command (2,) float64 [v m/s, omega rad/s], user state, info)``.
+
+        ``route``: (M, 2) m, the user's remaining route waypoints in order, robot frame; read only by a policy
+        trained with ``obs.route_hint`` (M = 0: past the last waypoint).
 
         Never raises: any problem gives a command ramping to zero and ``info["reason"]`` (module docstring).
         ``user state`` is the (filtered) state used this step, or the last one on an invalid step (None
@@ -364,11 +373,11 @@ class AttendantRuntime:
         """
         info = _empty_info()
         try:
-            return self._step(ranges, tracks, target_id, t, info)
+            return self._step(ranges, tracks, target_id, t, info, route)
         except Exception as e:  # the control loop must never see an exception
             return self._invalid(info, f"internal_error: {type(e).__name__}: {e}")
 
-    def _step(self, ranges: Any, tracks_in: Any, target_id: int, t: float, info: dict[str, Any]
+    def _step(self, ranges: Any, tracks_in: Any, target_id: int, t: float, info: dict[str, Any], route: Any = None
               ) -> tuple[np.ndarray, UserState | None, dict[str, Any]]:
         c = self.config
         r, reason = check_scan(ranges, c.n_beams)
@@ -430,6 +439,16 @@ class AttendantRuntime:
         policy = self.state_policy[self.state]
         info["policy"] = self.state_policy_name[self.state]
         kind = policy.obs_kind
+        route_xy = None
+        if policy.route is not None:
+            if route is None:
+                return self._invalid(info, "route_missing")
+            try:
+                route_xy = np.asarray(route, np.float64).reshape(-1, 2).astype(F32)
+            except (TypeError, ValueError):
+                return self._invalid(info, "route_malformed")
+            if not np.isfinite(route_xy).all():
+                return self._invalid(info, "route_malformed")
         if kind == "oi":
             hit_kind, hit_height = self._label_hits(hit_xy, hit_valid, tracks, ti)
         else:  # only OI reads them
@@ -439,6 +458,7 @@ class AttendantRuntime:
             target_pos=tracks.pos[ti].astype(F32), target_vel=tracks.vel[ti].astype(F32), target_valid=True,
             others_pos=o_pos.astype(F32), others_vel=o_vel.astype(F32), others_valid=np.ones(o_pos.shape[0], bool),
             robot_cmd=np.asarray(self.safety.prev, F32),  # the command the robot is executing (ego motion)
+            route_xy=route_xy,
         )
         obs = build_observation(kind, inp, policy.input_shape, self.state_obs[self.state])
         req = policy.command(obs)
