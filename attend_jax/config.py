@@ -287,6 +287,10 @@ class DWAConfig:
     # current velocity and avoids the others, the walls and the robot; no goals, plans or scenario), the
     # prediction a robot could make from its tracks and a map.  Overrides plan_aware
     sf_predict: bool = False
+    # static (with sf_predict): the user is predicted following its plan (its next waypoint, at its usual pace)
+    # instead of heading on at its current velocity; the others as sf_predict.  What a robot told the user's
+    # route (obs.route_hint) could predict from its tracks and a map
+    sf_route: bool = False
     # m, the teacher avoids only the other people inside a square of this side around the robot now (robot
     # frame), as a student's local map shows them (obs.window_m); 0 = everybody in the world (the default).
     # A measure of what the map's range costs, not a teacher setting

@@ -266,32 +266,47 @@ def predict_people(state: EnvState, phys: PhysicsParams, static: EnvStatic, step
     return pos, vel
 
 
-def predict_people_tracks(state: EnvState, phys: PhysicsParams, static: EnvStatic, steps: int
-                          ) -> tuple[jax.Array, jax.Array]:
+def predict_people_tracks(state: EnvState, phys: PhysicsParams, static: EnvStatic, steps: int,
+                          route: bool = False) -> tuple[jax.Array, jax.Array]:
     """Like :func:`predict_people` (same output), but from what a robot could know: every person's position
     and velocity now and the map, no goals, plans or scenario.  Each person keeps heading in its current
     direction at its current speed (the driving term of the social force) and avoids the others, the walls,
     the static discs and the robot driving on at its current command, for ``DWAParams.sf_predict``.  It
-    shows a walker's push on the target coming, but not a turn at a waypoint."""
+    shows a walker's push on the target coming, but not a turn at a waypoint.  With ``route`` (static,
+    ``DWAParams.sf_route``) the user instead heads for its next plan waypoint at its usual pace
+    (max(current speed, desired speed)) and its scenario machine advances along the plan: what a robot told
+    the user's route could predict (the others still head on at their current velocity)."""
     from attend_jax.social_force import integrate_people, social_force, speed_limit
+
+    from attend_jax.scenarios import target_held, target_intent, target_update
 
     ppl, w, sp = state.people, phys.world, phys.sim
     speed0 = jnp.linalg.norm(ppl.vel, axis=-1)
-    gdir = jnp.where(speed0[:, None] > 1e-6, ppl.vel / jnp.maximum(speed0, 1e-6)[:, None], 0.0)
+    gdir0 = jnp.where(speed0[:, None] > 1e-6, ppl.vel / jnp.maximum(speed0, 1e-6)[:, None], 0.0)
     vmax = speed_limit(speed0, sp.vmax_factor)
     slot0 = jnp.arange(static.max_people) == 0
     feels = ~slot0 | static.target_repelled_by_robot
+    # route (static): the user heads for its next waypoint at its usual pace, its scenario machine advancing
+    user_speed = jnp.maximum(speed0[0], ppl.desired_speed[0])
+    vmax = vmax.at[0].set(jnp.where(route, sp.vmax_factor * user_speed, vmax[0]))
 
     def body(c: tuple, _: None) -> tuple:
-        pos, vel, pose = c
+        pos, vel, pose, tgt = c
         pose = unicycle_step(pose, state.robot.cmd, sp.dt)
         robot_vel = state.robot.cmd[0] * jnp.stack([jnp.cos(pose[2]), jnp.sin(pose[2])])
-        acc = social_force(pos, vel, gdir, speed0, ppl.active, w.walls, w.wall_mask, state.discs, w.disc_mask,
+        gdir, speed, frozen = gdir0, speed0, ~ppl.active
+        if route:
+            tdir, walks = target_intent(tgt, pos[0], sp)
+            gdir, speed = gdir.at[0].set(tdir), speed.at[0].set(jnp.where(walks, user_speed, 0.0))
+            frozen = frozen | (slot0 & target_held(tgt))
+        acc = social_force(pos, vel, gdir, speed, ppl.active, w.walls, w.wall_mask, state.discs, w.disc_mask,
                            pose[:2], robot_vel, static.repelled_by_robot, phys.social, feels_robot=feels)
-        pos, vel = integrate_people(pos, vel, acc, vmax, sp.dt, ~ppl.active)
-        return (pos, vel, pose), (pos, vel)
+        pos, vel = integrate_people(pos, vel, acc, vmax, sp.dt, frozen)
+        if route:
+            tgt, _ = target_update(tgt, ppl.replace(pos=pos, vel=vel), sp, static)
+        return (pos, vel, pose, tgt), (pos, vel)
 
-    _, (pos, vel) = jax.lax.scan(body, (ppl.pos, ppl.vel, state.robot.pose), None, length=steps)
+    _, (pos, vel) = jax.lax.scan(body, (ppl.pos, ppl.vel, state.robot.pose, state.target), None, length=steps)
     return pos, vel
 
 

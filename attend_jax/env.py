@@ -159,7 +159,8 @@ class AttendEnv:
             w = ph.world
             n_pred = d.horizon_steps + d.lead_steps
             pred = (predict_people(state, ph, self.static, n_pred) if d.model_predict
-                    else predict_people_tracks(state, ph, self.static, n_pred) if d.sf_predict else None)
+                    else predict_people_tracks(state, ph, self.static, n_pred, d.sf_route) if d.sf_predict
+                    else None)
             if d.model_predict and d.model_slots != "all":  # static: dwa.model_slots, a diagnostic
                 from attend_jax.dwa import mix_predictions
 

@@ -161,17 +161,18 @@ def test_track_prediction_keeps_velocity_when_alone_and_deflects_when_people_mee
     assert float(jnp.linalg.norm(p2[-1, 0] - p2[-1, 1])) > cv_gap + 0.2
 
 
-@pytest.mark.parametrize("mode", ["constant", "plan", "model", "tracks"])
+@pytest.mark.parametrize("mode", ["constant", "plan", "model", "tracks", "tracks_route"])
 def test_every_prediction_mode_gives_a_valid_action(mode: str) -> None:
     from attend_jax.dwa import dwa_action, predict_people, predict_people_tracks
 
     env, params, reset, _, _ = _env(crowd=4)
     _, st = reset(jax.random.key(4), params)
-    d = DWAParams(plan_aware=mode != "constant", model_predict=mode == "model", sf_predict=mode == "tracks")
+    d = DWAParams(plan_aware=mode != "constant", model_predict=mode == "model", sf_predict=mode.startswith("tracks"),
+                  sf_route=mode == "tracks_route")
     ph, rp, rw, w = params.physics, params.physics.robot, params.reward, params.physics.world
     n = d.horizon_steps + d.lead_steps
     pred = (predict_people(st, ph, env.static, n) if mode == "model"
-            else predict_people_tracks(st, ph, env.static, n) if mode == "tracks" else None)
+            else predict_people_tracks(st, ph, env.static, n, d.sf_route) if d.sf_predict else None)
     a = dwa_action(st, st.target.user_state, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
                    w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.lost_window_m, rw.acc_t_thresh, rw.acc_r_thresh,
                    p=d, pred=pred)
@@ -179,7 +180,7 @@ def test_every_prediction_mode_gives_a_valid_action(mode: str) -> None:
     # the same mode chosen in the config's dwa section reaches the env's expert
     sets = ["obs.kind=lid", "env.crowd_min=4", "env.crowd_max=4", "lidar.noise=false", "perception.enabled=false",
             f"dwa.plan_aware={str(mode != 'constant').lower()}", f"dwa.model_predict={str(mode == 'model').lower()}",
-            f"dwa.sf_predict={str(mode == 'tracks').lower()}"]
+            f"dwa.sf_predict={str(mode.startswith('tracks')).lower()}", f"dwa.sf_route={str(d.sf_route).lower()}"]
     env2, params2 = make_env(load_config("configs/walk.yaml", sets))
     assert env2.dwa == d
     np.testing.assert_allclose(np.asarray(jax.jit(lambda s: env2.expert_action(s, params2, "dwa"))(st)),
@@ -218,6 +219,25 @@ def test_sense_window_hides_the_people_outside_it() -> None:
         np.testing.assert_allclose(act(st, 0.01), none, atol=1e-6)
         np.testing.assert_allclose(act(st, 1e4), full, atol=1e-6)
     assert checked >= 1
+
+
+def test_route_aware_track_prediction_is_the_crowd_model_for_a_lone_user() -> None:
+    # oracle: alone, walking no faster than its desired speed, the user of the route-aware track prediction
+    # (dwa.sf_route) is the simulator's own crowd model (same intent, force and scenario machine); without the
+    # route it walks on straight and misses the next turn
+    from attend_jax.dwa import predict_people, predict_people_tracks
+
+    env, params, reset, step, _ = _env()
+    _, st = reset(jax.random.key(3), params)
+    for k in range(30):
+        _, st, *_ = step(jax.random.key(k), st, jnp.array([0.0, 0.0]), params)
+    assert float(jnp.linalg.norm(st.people.vel[0])) <= float(st.people.desired_speed[0]) + 1e-6
+    n = 60  # 6 s: long enough to pass a waypoint
+    model = predict_people(st, params.physics, env.static, n)[0][:, 0]
+    route = predict_people_tracks(st, params.physics, env.static, n, route=True)[0][:, 0]
+    straight = predict_people_tracks(st, params.physics, env.static, n)[0][:, 0]
+    np.testing.assert_allclose(np.asarray(route), np.asarray(model), atol=1e-4)
+    assert float(jnp.abs(straight - model).max()) > 0.3
 
 
 @pytest.mark.parametrize("keep", ["target", "others"])
