@@ -276,9 +276,8 @@ def predict_people_tracks(state: EnvState, phys: PhysicsParams, static: EnvStati
     ``DWAParams.sf_route``) the user instead heads for its next plan waypoint at its usual pace
     (max(current speed, desired speed)) and its scenario machine advances along the plan: what a robot told
     the user's route could predict (the others still head on at their current velocity)."""
-    from attend_jax.social_force import integrate_people, social_force, speed_limit
-
     from attend_jax.scenarios import target_held, target_intent, target_update
+    from attend_jax.social_force import integrate_people, social_force, speed_limit
 
     ppl, w, sp = state.people, phys.world, phys.sim
     speed0 = jnp.linalg.norm(ppl.vel, axis=-1)
