@@ -79,7 +79,11 @@ def run_attend(cfg: Config, policies: str, world: str | None = None, seeds: int 
             keep = np.asarray(det.valid)
             tracks = {k: v[keep] for k, v in tracks.items()}
             t = i * dt
-            cmd, classified, info = rt.step(np.asarray(sensing.ranges), tracks, 0, t)
+            # the user's remaining route, robot frame: read only by a policy trained with obs.route_hint
+            tg = jax.device_get(state.target)
+            plan = np.asarray(tg.plan)[int(tg.idx):int(tg.plan_len)]
+            route = np.asarray(to_body_frame(jnp.asarray(plan), jnp.asarray(pose))) if plan.shape[0] else plan
+            cmd, classified, info = rt.step(np.asarray(sensing.ranges), tracks, 0, t, route=route)
             reasons += info.get("reason") is not None
             true_state = int(state.target.user_state)
             if true_state != true_prev:
