@@ -192,7 +192,7 @@ class ObsConfig:
     # (attend_jax.maps.route_field).  Analytic, so the route beyond the window still shapes the field inside
     # it.  Privileged beyond the paper, whose robot does not know where its user walks
     route_hint: bool = False
-    route_hint_m: float = 3.0  # m, path length of the route drawn, from the user on
+    route_hint_m: float = 3.0  # static: m, path length of the route drawn, from the user on
 
 
 @dataclass(frozen=True)

@@ -287,7 +287,8 @@ def predict_people_tracks(state: EnvState, phys: PhysicsParams, static: EnvStati
     feels = ~slot0 | static.target_repelled_by_robot
     # route (static): the user heads for its next waypoint at its usual pace, its scenario machine advancing
     user_speed = jnp.maximum(speed0[0], ppl.desired_speed[0])
-    vmax = vmax.at[0].set(jnp.where(route, sp.vmax_factor * user_speed, vmax[0]))
+    if route:
+        vmax = vmax.at[0].set(sp.vmax_factor * user_speed)
 
     def body(c: tuple, _: None) -> tuple:
         pos, vel, pose, tgt = c

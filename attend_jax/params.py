@@ -190,6 +190,12 @@ def check_config(cfg: Config) -> None:
             raise ConfigError(f"dwa.{key}: must be >= {lowest} periods, got {getattr(d, key)}")
     if d.model_slots not in DWA_MODEL_SLOTS:
         raise ConfigError(f"dwa.model_slots: must be one of {' | '.join(DWA_MODEL_SLOTS)}, got {d.model_slots!r}")
+    if d.model_slots != "all" and not d.model_predict:
+        raise ConfigError(f"dwa.model_slots: {d.model_slots!r} splits the crowd-model prediction, which needs "
+                          "dwa.model_predict=true")
+    if d.sf_route and (d.model_predict or not d.sf_predict):
+        raise ConfigError("dwa.sf_route: acts on the track prediction, which needs dwa.sf_predict=true and "
+                          "dwa.model_predict=false")
     for key in ("acc_v", "acc_w"):
         if getattr(d, key) <= 0.0:
             raise ConfigError(f"dwa.{key}: must be > 0, got {getattr(d, key)}")

@@ -245,23 +245,25 @@ def test_model_slots_take_each_person_from_the_named_prediction(keep: str) -> No
     # oracle: the two full predictions computed separately; the expert under dwa.model_slots acts on the mix
     from attend_jax.dwa import dwa_action, predict_people, predict_people_tracks
 
-    sets = ["obs.kind=lid", "env.crowd_min=4", "env.crowd_max=4", "lidar.noise=false", "perception.enabled=false",
-            f"dwa.model_slots={keep}"]
-    env, params = make_env(load_config("configs/walk.yaml", sets))
-    _, st = jax.jit(env.reset)(jax.random.key(7), params)
-    for _ in range(20):  # let the crowd move so that the two predictions differ
-        _, st, *_ = jax.jit(env._step_core)(jax.random.key(1), st, jnp.array([0.3, 0.0]), params)
+    base, params, reset, _, _ = _env(crowd=4)  # the same static config: its states fit the env below
+    env, _ = make_env(load_config("configs/walk.yaml", [
+        "obs.kind=lid", "env.crowd_min=4", "env.crowd_max=4", "lidar.noise=false", "perception.enabled=false",
+        f"dwa.model_slots={keep}"]))
+    assert env.static == base.static
+    _, st = reset(jax.random.key(7), params)
     ph, rp, rw, w, d = params.physics, params.physics.robot, params.reward, params.physics.world, env.dwa
     n = d.horizon_steps + d.lead_steps
-    mp, tp = predict_people(st, ph, env.static, n), predict_people_tracks(st, ph, env.static, n)
+    mp, tp = jax.jit(lambda s: (predict_people(s, ph, env.static, n), predict_people_tracks(s, ph, env.static, n)))(st)
+    # at the reset the people start from rest: the crowd model walks them off towards their goals, the
+    # track prediction keeps them standing
     assert float(jnp.abs(mp[0][:, 0] - tp[0][:, 0]).max()) > 1e-3  # the user's two futures differ
     assert float(jnp.abs(mp[0][:, 1:] - tp[0][:, 1:]).max()) > 1e-3  # and the others'
     mine, theirs = (slice(0, 1), slice(1, None)) if keep == "target" else (slice(1, None), slice(0, 1))
     mixed = tuple(jnp.zeros_like(m).at[:, mine].set(m[:, mine]).at[:, theirs].set(t[:, theirs])
                   for m, t in zip(mp, tp, strict=True))
-    a = dwa_action(st, st.target.user_state, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
-                   w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.lost_window_m, rw.acc_t_thresh, rw.acc_r_thresh,
-                   p=d, pred=mixed)
+    a = jax.jit(lambda s, pr: dwa_action(
+        s, s.target.user_state, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius, w.walls,
+        w.wall_mask, w.disc_mask, 0.5 * ph.sim.lost_window_m, rw.acc_t_thresh, rw.acc_r_thresh, p=d, pred=pr))(st, mixed)
     np.testing.assert_allclose(np.asarray(jax.jit(lambda s: env.expert_action(s, params, "dwa"))(st)),
                                np.asarray(a), atol=1e-6)
 
@@ -271,6 +273,8 @@ def test_dwa_section_bad_values_name_the_key() -> None:
 
     for sets, key in ((["dwa.n_v=1"], "dwa.n_v"), (["dwa.acc_w=0.0"], "dwa.acc_w"),
                       (["dwa.v_min=1.5"], "dwa.v_min"), (["dwa.w_collide=-1.0"], "dwa.w_collide"),
-                      (["dwa.horizon=3"], "dwa.horizon"), (["dwa.model_slots=user"], "dwa.model_slots")):
+                      (["dwa.horizon=3"], "dwa.horizon"), (["dwa.model_slots=user"], "dwa.model_slots"),
+                      (["dwa.model_slots=target", "dwa.model_predict=false"], "dwa.model_slots"),
+                      (["dwa.sf_route=true"], "dwa.sf_route")):
         with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
             make_env(load_config("configs/walk.yaml", sets))

@@ -112,18 +112,15 @@ def test_route_observation_numpy_equals_jax() -> None:
 def test_env_route_channel_is_drawn_from_the_users_plan() -> None:
     # oracle: the plan's remaining waypoints moved into the robot frame by hand (numpy), the detected user
     # as the start, the brute-force field; the other channels are those of the same env without the hint
+    # (the same reset: the hint does not change the episode)
     sets = ["perception.enabled=false", "env.crowd_min=2", "env.crowd_max=2", "lidar.noise=false"]
     env, params = make_env(load_config("configs/walk.yaml", [*sets, "obs.route_hint=true", "obs.route_hint_m=2.5"]))
     plain, plain_params = make_env(load_config("configs/walk.yaml", sets))
     assert env.observation_shape == (4, 50, 50) and plain.observation_shape == (3, 50, 50)
-    step, plain_step = jax.jit(env._step_core), jax.jit(plain._step_core)
     obs, st = jax.jit(env.reset)(jax.random.key(5), params)
-    obs_p, st_p = jax.jit(plain.reset)(jax.random.key(5), plain_params)
-    for k in range(15):  # walk on a little: the plan index advances from its start
-        a = jnp.array([0.5, 0.0])
-        obs, st, *_ = step(jax.random.key(k), st, a, params)
-        obs_p, st_p, *_ = plain_step(jax.random.key(k), st_p, a, plain_params)
+    obs_p, _ = jax.jit(plain.reset)(jax.random.key(5), plain_params)
     np.testing.assert_array_equal(np.asarray(obs)[:3], np.asarray(obs_p))
+    assert int(st.target.idx) >= 1  # the plan's first point is the start: the route is read from idx on
     tg, (x, y, th) = st.target, np.asarray(st.robot.pose, np.float64)
     plan = np.asarray(tg.plan)[int(tg.idx):int(tg.plan_len)]
     assert plan.shape[0] >= 1

@@ -220,7 +220,7 @@ def route_field(a: np.ndarray, b: np.ndarray, seg_valid: np.ndarray, resolution:
     """(N, N) float32: distance to the nearest valid segment over ``window_m``, capped at sqrt(2) (numpy twin
     of ``maps.route_field``, the ``obs.route_hint`` channel)."""
     if not np.any(seg_valid):
-        return np.full((resolution, resolution), F32(math.sqrt(2.0)), F32)
+        return np.full((resolution, resolution), _SQRT2, F32)
     a, b = np.asarray(a, F32)[seg_valid], np.asarray(b, F32)[seg_valid]
     cx, cy = cell_centres(resolution, window_m)
     q = np.stack(np.broadcast_arrays(cx, cy), axis=-1)[:, :, None, :]  # (N, N, 1, 2)
@@ -229,7 +229,7 @@ def route_field(a: np.ndarray, b: np.ndarray, seg_valid: np.ndarray, resolution:
     u = np.clip(np.sum(rel * ab, -1) / np.maximum(np.sum(ab * ab, -1), F32(1e-12)), F32(0.0), F32(1.0))
     e = rel - u[..., None] * ab
     d = np.sqrt(np.sum(e * e, -1)).min(axis=-1) / F32(window_m)
-    return np.minimum(d, F32(math.sqrt(2.0))).astype(F32)
+    return np.minimum(d, _SQRT2).astype(F32)
 
 
 def ldm(maps: np.ndarray) -> np.ndarray:
