@@ -50,6 +50,7 @@ def run_attend(cfg: Config, policies: str, world: str | None = None, seeds: int 
     env, params = make_env(cfg, world=world)
     phys, static = params.physics, env.static
     rt = AttendantRuntime.load(policies)
+    needs_route = any(p.route is not None for p in rt.policies.values())  # a policy trained with obs.route_hint
     reset = jax.jit(lambda k: reset_physics(k, phys, static))
     step = jax.jit(lambda k, s, c: physics_step(k, s, c, phys, static))
     dt = float(phys.sim.dt)
@@ -79,10 +80,11 @@ def run_attend(cfg: Config, policies: str, world: str | None = None, seeds: int 
             keep = np.asarray(det.valid)
             tracks = {k: v[keep] for k, v in tracks.items()}
             t = i * dt
-            # the user's remaining route, robot frame: read only by a policy trained with obs.route_hint
-            tg = jax.device_get(state.target)
-            plan = np.asarray(tg.plan)[int(tg.idx):int(tg.plan_len)]
-            route = np.asarray(to_body_frame(jnp.asarray(plan), jnp.asarray(pose))) if plan.shape[0] else plan
+            route = None
+            if needs_route:  # the user's remaining route, robot frame
+                tg = jax.device_get(state.target)
+                plan = np.asarray(tg.plan)[int(tg.idx):int(tg.plan_len)]
+                route = np.asarray(to_body_frame(jnp.asarray(plan), jnp.asarray(pose))) if plan.shape[0] else plan
             cmd, classified, info = rt.step(np.asarray(sensing.ranges), tracks, 0, t, route=route)
             reasons += info.get("reason") is not None
             true_state = int(state.target.user_state)

@@ -285,9 +285,8 @@ def predict_people_tracks(state: EnvState, phys: PhysicsParams, static: EnvStati
     vmax = speed_limit(speed0, sp.vmax_factor)
     slot0 = jnp.arange(static.max_people) == 0
     feels = ~slot0 | static.target_repelled_by_robot
-    # route (static): the user heads for its next waypoint at its usual pace, its scenario machine advancing
-    user_speed = jnp.maximum(speed0[0], ppl.desired_speed[0])
-    if route:
+    if route:  # static: the user heads for its next waypoint at its usual pace, its scenario machine advancing
+        user_speed = jnp.maximum(speed0[0], ppl.desired_speed[0])
         vmax = vmax.at[0].set(sp.vmax_factor * user_speed)
 
     def body(c: tuple, _: None) -> tuple:
