@@ -441,14 +441,9 @@ class AttendantRuntime:
         kind = policy.obs_kind
         route_xy = None
         if policy.route is not None:
-            if route is None:
-                return self._invalid(info, "route_missing")
-            try:
-                route_xy = np.asarray(route, np.float64).reshape(-1, 2).astype(F32)
-            except (TypeError, ValueError):
-                return self._invalid(info, "route_malformed")
-            if not np.isfinite(route_xy).all():
-                return self._invalid(info, "route_malformed")
+            route_xy, reason = check_route(route)
+            if reason:
+                return self._invalid(info, reason)
         if kind == "oi":
             hit_kind, hit_height = self._label_hits(hit_xy, hit_valid, tracks, ti)
         else:  # only OI reads them
@@ -469,6 +464,20 @@ class AttendantRuntime:
         v, w, flags = self.safety.filter(float(req[0]), float(req[1]), hit_xy, hit_valid)
         info.update(flags)
         return np.array([v, w]), self.state, info
+
+
+def check_route(route: Any) -> tuple[np.ndarray | None, str | None]:
+    """Validate the user's route for a route-hint policy (like :func:`.safety.check_scan` for the scan):
+    ``(waypoints (M, 2) float32, None)`` or ``(None, "route_missing" | "route_malformed")``."""
+    if route is None:
+        return None, "route_missing"
+    try:
+        xy = np.asarray(route, np.float64).reshape(-1, 2).astype(F32)
+    except (TypeError, ValueError):
+        return None, "route_malformed"
+    if not np.isfinite(xy).all():
+        return None, "route_malformed"
+    return xy, None
 
 
 def state_name(state: UserState | int) -> str:
