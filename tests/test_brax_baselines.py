@@ -32,7 +32,7 @@ from attend_jax.agents.ddpg.networks import NETWORKS
 from attend_jax.config import ConfigError, load_config
 from attend_jax.evaluation import exported_actor
 from attend_jax.export import layer_table, load_policy, run_policy
-from attend_jax.runtime.runtime import PolicyRunner
+from attend_jax.runtime.policy import PolicyRunner
 
 N_OBS = 744  # LID: 720 beams + 4 + 4 x 5 others
 

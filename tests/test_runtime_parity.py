@@ -19,7 +19,7 @@ from attend_jax.config import load_config
 from attend_jax.export import export_policy
 from attend_jax.runtime import maps_np
 from attend_jax.runtime import observations_np as obs_np
-from attend_jax.runtime.runtime import PolicyRunner
+from attend_jax.runtime.policy import PolicyRunner
 
 N_BEAMS = 720
 K_ALL = 11

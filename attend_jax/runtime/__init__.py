@@ -2,14 +2,15 @@
 
 ``AttendantRuntime.load(DIR)`` reads ``DIR/<walk|stand|sit|talk>/policy.{json,npz}``;
 ``runtime.step(ranges, tracks, target_id, t) -> (command, user_state, info)``.  See
-:mod:`attend_jax.runtime.runtime` for the I/O contract and :mod:`attend_jax.runtime.safety` for the limits.
+:mod:`attend_jax.runtime.runtime` for the I/O contract, :mod:`attend_jax.runtime.policy` for the actor and
+:mod:`attend_jax.runtime.safety` for the limits.
 """
 
 from attend_jax.runtime.observations_np import ObsInputsNp, ObsParams
+from attend_jax.runtime.policy import PolicyRunner
 from attend_jax.runtime.runtime import (
     FALLBACK,
     AttendantRuntime,
-    PolicyRunner,
     RuntimeConfig,
     Tracks,
     state_name,
