@@ -149,7 +149,7 @@ def _per_case_init(k: int, n_others: int, terms: tuple[str, ...]) -> dict[str, A
         "intrusions": jnp.zeros((k,), jnp.int32), "intrusion_steps": jnp.zeros((k,), jnp.int32),
         "zone_steps": jnp.zeros((k,), jnp.int32), "jerk_abs": jnp.zeros((k, 2), jnp.float32),
         "collision_with": jnp.zeros((k,), jnp.int32), "lost_outrun": zb, "lost_in_window": zb,
-        "end_phase": jnp.full((k,), -1, jnp.int32),
+        "end_phase": jnp.full((k,), -1, jnp.int32), "target_excess_mps": jnp.zeros((k,), jnp.float32),
     }
 
 
@@ -166,7 +166,8 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
     (index into :data:`COLLISION_KINDS` at the collision step), ``lost_outrun`` (K,) bool (lost while the
     target's speed exceeded the robot's ``v_max``), ``lost_in_window`` (K,) bool (lost with the target's disc
     inside the window, i.e. occluded), ``end_phase`` (K,) i32 (the target's scenario phase,
-    index into :data:`PHASES`, on the step that ended the case; -1 while running).  Pure; jit it.
+    index into :data:`PHASES`, on the step that ended the case; -1 while running), ``target_excess_mps`` (K,)
+    f32 (the target's desired walking speed minus the robot's ``v_max``, from the reset state).  Pure; jit it.
     """
     k = keys.shape[0]
     phys = env_params.physics
@@ -176,8 +177,12 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
     geo = jax.vmap(others_geometry, in_axes=(0, None, None))
     zone = jax.vmap(in_preferred_zone, in_axes=(0, 0, 0, 0, None))
     _, clear0, act0 = geo(states, r_robot, r_person)
+    acc0 = _per_case_init(k, clear0.shape[1], tuple(terms))
+    # the user's preferred walking speed minus the robot's top speed: > 0 is a user the robot cannot keep up
+    # with on open ground (the social force drives the user toward its desired speed)
+    acc0["target_excess_mps"] = states.people.desired_speed[:, 0] - phys.robot.v_max
     carry0 = {
-        "obs": obs, "state": states, "acc": _per_case_init(k, clear0.shape[1], tuple(terms)),
+        "obs": obs, "state": states, "acc": acc0,
         "inside": act0 & (clear0 < mp.personal_space_m), "prev_a": jnp.zeros((k, 2), jnp.float32),
     }
 
@@ -223,6 +228,7 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
                 (new.target.phase == PH_WALK) & (new.target.dwell_kind > 0), PHASES.index("walk_on"),
                 new.target.phase),
                 acc["end_phase"]),
+            "target_excess_mps": acc["target_excess_mps"],
         }
         return {"obs": obs, "state": new, "acc": out, "inside": inside, "prev_a": a}, None
 
@@ -245,8 +251,26 @@ def _mean_or_none(x: np.ndarray) -> float | None:
     return float(np.mean(x)) if x.size else None
 
 
-def summarise_protocol(per_case: dict[str, Any], dt: float) -> dict[str, Any]:
+#: m/s, width of the ``near`` band below the robot's top speed in ``by_target_speed`` (a report bin)
+NEAR_BAND_MPS = 0.1
+
+
+def _by_target_speed(flag: dict[str, np.ndarray], excess: np.ndarray, band: float) -> dict[str, Any]:
+    groups = {"slower": excess <= -band, "near": (excess > -band) & (excess <= 0.0), "faster": excess > 0.0}
+    out: dict[str, Any] = {"near_band_mps": float(band)}
+    for name, g in groups.items():
+        out[name] = {"trials": int(g.sum()), **{k: int((flag[o] & g).sum()) for k, o in
+                                                (("goal", "success"), ("collision", "collision"), ("lost", "lost"))}}
+    return out
+
+
+def summarise_protocol(per_case: dict[str, Any], dt: float, near_band_mps: float = NEAR_BAND_MPS
+                       ) -> dict[str, Any]:
     """The report of one protocol run (host side, JSON-ready; see the module docstring for each metric).
+
+    ``by_target_speed``: the outcomes split by the user's desired walking speed ``s`` against the robot's top
+    speed ``v_max`` (``target_excess_mps`` = s - v_max): ``faster`` (s > v_max: on open ground the user walks
+    away from the robot), ``near`` (v_max - ``near_band_mps`` < s <= v_max) and ``slower`` (the rest).
 
     ``avg_duration_s``: mean duration [s] of the goal episodes (None without any); ``avg_duration_all_s``:
     over all episodes.  ``avg_reward``: mean over trials of the summed reward, total and per term.
@@ -288,6 +312,7 @@ def summarise_protocol(per_case: dict[str, Any], dt: float) -> dict[str, Any]:
         "lost_target_faster_than_robot": int(np.asarray(pc["lost_outrun"], bool).sum()),
         # lost episodes whose target was inside the window at the lost step (occluded: no beam on it)
         "lost_target_in_window": int(np.asarray(pc["lost_in_window"], bool).sum()),
+        "by_target_speed": _by_target_speed(flag, np.asarray(pc["target_excess_mps"]), near_band_mps),
         "failures_by_phase": {
             o: {name: int((flag[o] & (np.asarray(pc["end_phase"]) == i)).sum()) for i, name in enumerate(PHASES)}
             for o in ("collision", "lost")},

@@ -81,6 +81,7 @@ def _per_case() -> dict:
         "zone_steps": np.array([50, 0, 5, 233], np.int32), "jerk_abs": np.tile(f(1.0, 2.0), (4, 1)) * 144,
         "collision_with": np.array([0, 2, 1, 0], np.int32), "lost_outrun": b(0, 0, 1, 0),
         "lost_in_window": b(0, 0, 1, 0), "end_phase": np.array([4, 0, 5, -1], np.int32),
+        "target_excess_mps": f(-0.3, -0.05, 0.2, 0.0),
     }
 
 
@@ -102,6 +103,10 @@ def test_summary_from_hand_made_cases():
     assert r["lost_target_faster_than_robot"] == 1 and r["lost_target_in_window"] == 1
     zero = dict.fromkeys(("walk", "turn", "dwell", "stand_up", "done", "walk_on"), 0)
     assert r["failures_by_phase"] == {"collision": {**zero, "walk": 1, "walk_on": 1}, "lost": {**zero, "walk_on": 1}}
+    # desired speed - v_max: -0.3 slower; -0.05 and 0.0 (the top of the band counts as near) near; 0.2 faster
+    assert r["by_target_speed"] == {"near_band_mps": 0.1, "slower": {"trials": 1, "goal": 1, "collision": 0, "lost": 0},
+                                    "near": {"trials": 2, "goal": 0, "collision": 1, "lost": 0},
+                                    "faster": {"trials": 1, "goal": 0, "collision": 1, "lost": 1}}
     json.dumps(r, allow_nan=False)
 
 
@@ -207,6 +212,10 @@ def test_robot_placed_on_a_person_collides_at_once(proto):
     assert bool(pc["collision"][0]) and int(pc["length"][0]) == 1 and bool(pc["ended"][0])
     assert int(pc["collision_with"][0]) == 1  # the target
     assert int(pc["end_phase"][0]) == 0  # walking (no dwell yet)
+    # the user's desired speed against the robot's top speed, read from the reset states
+    excess = np.asarray(states.people.desired_speed[:, 0]) - float(proto.params.physics.robot.v_max)
+    np.testing.assert_allclose(pc["target_excess_mps"], excess, atol=1e-6)
+    assert float(proto.params.physics.robot.v_max) == pytest.approx(1.2)
     assert pc["reward_terms"]["episode_end"][0] == pytest.approx(-10.0)
     assert not bool(pc["lost_in_window"][0])
     r = proto.report(pc)
@@ -400,7 +409,7 @@ def test_in_training_eval_is_the_protocol_prefix(tmp_path):
     # random routes: other starts for the same case ids
     off = load_config("configs/walk.yaml", ["obs.kind=lid", "eval.protocol_route=false"])
     env_off, ep_off = make_env(ev.eval_config(off), off.env.test_world)
-    _, st_off = jax.vmap(env_off.reset, in_axes=(0, None))(jax.vmap(jax.random.key)(ids), ep_off)
+    _, st_off = jax.jit(jax.vmap(env_off.reset, in_axes=(0, None)))(jax.vmap(jax.random.key)(ids), ep_off)
     assert not np.allclose(np.asarray(st_off.people.pos[:, 0]), np.asarray(states.people.pos[:, 0]))
 
 
