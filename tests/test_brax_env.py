@@ -23,29 +23,23 @@ def _adapter() -> BraxAttendEnv:
     return BraxAttendEnv(env, params)
 
 
-def test_brax_training_wrap_runs() -> None:
-    env = brax_training.wrap(_adapter(), episode_length=3)
-    state = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(0), 4))  # brax uses raw keys
-    step = jax.jit(env.step)
-    for _ in range(4):
-        state = step(state, jnp.zeros((4, 2)))
-    assert state.obs.shape == (4, _adapter().observation_size)
-    assert np.isfinite(np.asarray(state.obs)).all()
-    assert "truncation" in state.info
-
-
-def test_fresh_reset_wrapper_draws_new_scenarios() -> None:
-    """After an episode ends, ours continues with a new draw; brax's AutoResetWrapper replays the first."""
+def test_brax_wrappers_run_and_ours_draws_new_scenarios() -> None:
+    """Both wrapper stacks run our adapter batched; after an episode ends, ours continues with a new draw,
+    brax's AutoResetWrapper replays the first.  (One test: each stack's reset + step is a ~25 s compile.)"""
     ours = wrap_for_brax_training(_adapter())  # episode_length = the 0.3 s time limit = 3 steps
     theirs = brax_training.wrap(_adapter(), episode_length=3)
-    keys = jax.random.split(jax.random.PRNGKey(1), 2)
+    keys = jax.random.split(jax.random.PRNGKey(1), 2)  # brax uses raw keys
     for env, expect_same in ((ours, False), (theirs, True)):
         state = jax.jit(env.reset)(keys)
         first = np.asarray(state.pipeline_state.people.pos[:, 0])
         step = jax.jit(env.step)
         for _ in range(3):  # the 0.3 s time limit ends the episode on the 3rd step
             state = step(state, jnp.zeros((2, 2)))
+        assert state.obs.shape == (2, _adapter().observation_size)
+        assert np.isfinite(np.asarray(state.obs)).all()
         assert np.asarray(state.done).all()
         after = np.asarray(state.pipeline_state.people.pos[:, 0])
         assert np.allclose(first, after) == expect_same
         assert np.asarray(state.info["truncation"]).all()
+        state = step(state, jnp.zeros((2, 2)))  # and the step after the reset runs on
+        assert not np.asarray(state.done).any() and np.isfinite(np.asarray(state.obs)).all()

@@ -63,7 +63,7 @@ def test_other_teacher_sees_the_same_episodes_and_is_scored_at_the_reset_states(
     # first step: the DWA's action at the reset states, computed here directly
     proto = get_protocol("geometric", walk_cfg, None, STEPS)
     _, _, states = proto.reset(jnp.arange(4, dtype=jnp.int32))
-    e = jax.vmap(lambda s: proto.env.expert_action(s, proto.params, "dwa"))(states)
+    e = jax.jit(jax.vmap(lambda s: proto.env.expert_action(s, proto.params, "dwa")))(states)
     a = proto.batch_policy(None, states)
     np.testing.assert_allclose(rep["first_step"]["teacher_mean"], np.asarray(e).mean(0), atol=1e-6)
     np.testing.assert_allclose(rep["first_step"]["gap_abs"], np.abs(np.asarray(a - e)).mean(0), atol=1e-6)
@@ -121,7 +121,7 @@ def test_critic_branch_scores_both_actions_with_the_runs_first_critic(tmp_path):
     proto = get_protocol(str(run), cfg, None, 5)
     _, obs, states = proto.reset(jnp.arange(3, dtype=jnp.int32))
     a = proto.batch_policy(obs, states)
-    e = jax.vmap(lambda s: proto.env.expert_action(s, proto.params, "geometric"))(states)
+    e = jax.jit(jax.vmap(lambda s: proto.env.expert_action(s, proto.params, "geometric")))(states)
     qa, qe = np.asarray(crit.apply(cp, obs, a)), np.asarray(crit.apply(cp, obs, e))
     f = rep["first_step"]
     assert f["q_policy"] == pytest.approx(float(qa.mean()), abs=1e-4)
