@@ -12,11 +12,14 @@ the suite is bound by XLA compiling on the CPU, not by running.  Two settings cu
    ``.pytest_cache/jax`` in the repository (git-ignored; delete it to start cold).
 2. **LLVM at -O1 for the tests** (``--xla_backend_optimization_level=1``; XLA's CPU default is higher).
    Measured on the 2-core CI-class machine, an env reset + step (``obs.kind=lid``): compile 19.0 s at the
-   default against 11.7 s at 1, and 200 jitted steps 0.24 s against 0.27 s; the learner benchmark's update
-   rate is unchanged (33k against 35k samples/s at batch 256).  The HLO (fusion, layouts) is the same; only
-   the machine code differs, so results agree to float32 rounding (the raycast parity test holds its 1e-4 m
-   at both).  Level 0 was not taken: it moves raycast ranges by 1.6e-4 m, past that test's tolerance.
-   The scripts and the library keep XLA's default, so published figures are unchanged.
+   default against 11.7 s at 1, and 200 single-env steps 0.24 s against 0.27 s; the learner's update rate
+   is unchanged (33k against 35k samples/s at batch 256, ``scripts/bench_learner.py --json --batches 256``).
+   But the batched LDM env step runs 25 % slower at 1 (18.9k against 14.1k env-steps/s at B = 1024, compile
+   22.1 s against 14.7 s; ``scripts/bench_obs.py --json --kinds ldm --sizes 1024``), so this is a setting
+   for compile-bound runs like the tests, not for training.  The HLO (fusion, layouts) is the same; only the
+   machine code differs, so results agree to float32 rounding (the raycast parity test holds its 1e-4 m at
+   both).  Level 0 was not taken: it moves raycast ranges by 1.6e-4 m, past that test's tolerance.  The
+   scripts and the library keep XLA's default, so published figures are unchanged.
 
 ``ATTEND_TEST_JAX_CACHE=0`` switches the cache off; ``ATTEND_TEST_XLA_OPT=default`` keeps XLA's default
 optimisation level (run the suite so before trusting a numerics change at the last bit).  Both settings are
