@@ -107,6 +107,11 @@ class PeopleConfig:
     vmax_factor: float = 1.3  # a person's speed limit = vmax_factor * desired speed
     target_speed_mean: float = 1.0  # m/s, the elderly target's desired speed
     target_speed_std: float = 0.15  # m/s
+    # m/s, the target's desired speed is clipped to [target_speed_min, target_speed_max]; null max = the crowd's
+    # speed_max (1.8 m/s).  The SPEC leaves the target's clip open, and with the robot's v_max of 1.2 m/s about
+    # 10 % of the draws are users the robot cannot keep up with on open ground (docs/RESULTS.md, "Session 9")
+    target_speed_min: float = 0.3
+    target_speed_max: float | None = None
     height_mean: float = 1.65  # m, standing height ~ N(mean, std)
     height_std: float = 0.07  # m
     seated_height_mean: float = 0.80  # m, detector height of a seated person

@@ -73,7 +73,8 @@ EPISODE_SECTIONS = ("env", "robot", "lidar", "people", "scenario", "perception")
 #: (section, field) -> default of the episode fields added after cases-v2 (hashed only when not default)
 LATER_FIELDS = {("robot", "acc_v_max"): 0.0, ("robot", "acc_w_max"): 0.0, ("perception", "tracker"): "ema",
                 ("perception", "accel_std"): 1.0, ("perception", "init_vel_std"): 1.0, ("env", "lost_window_m"): 2.5,
-                ("people", "backward_max_mps"): None, ("people", "target_backward_max_mps"): None}
+                ("people", "backward_max_mps"): None, ("people", "target_backward_max_mps"): None,
+                ("people", "target_speed_min"): 0.3, ("people", "target_speed_max"): None}
 
 #: a batched policy: (observations (K, *obs_shape), states EnvState with leading K) -> actions (K, 2) in [-1, 1]
 BatchPolicy = Callable[[jax.Array, EnvState], jax.Array]

@@ -88,6 +88,8 @@ class SimParams:
     vmax_factor: jax.Array
     target_speed_mean: jax.Array  # m/s
     target_speed_std: jax.Array
+    target_speed_min: jax.Array  # m/s, clip of the target's desired speed
+    target_speed_max: jax.Array  # m/s
     height_mean: jax.Array  # m
     height_std: jax.Array
     seated_height_mean: jax.Array  # m
@@ -127,6 +129,8 @@ class SimParams:
             person_radius=f(p.radius), speed_mean=f(p.speed_mean), speed_std=f(p.speed_std),
             speed_min=f(p.speed_min), speed_max=f(p.speed_max), vmax_factor=f(p.vmax_factor),
             target_speed_mean=f(p.target_speed_mean), target_speed_std=f(p.target_speed_std),
+            target_speed_min=f(p.target_speed_min),
+            target_speed_max=f(p.speed_max if p.target_speed_max is None else p.target_speed_max),
             height_mean=f(p.height_mean), height_std=f(p.height_std),
             seated_height_mean=f(p.seated_height_mean), seated_height_std=f(p.seated_height_std),
             frac_standing=f(p.frac_standing), frac_talking=f(p.frac_talking), waypoint_tol_m=f(p.waypoint_tol_m),
@@ -164,6 +168,10 @@ def check_config(cfg: Config) -> None:
     for key in ("backward_max_mps", "target_backward_max_mps"):
         if getattr(cfg.people, key) is not None and getattr(cfg.people, key) < 0.0:
             raise ConfigError(f"people.{key}: must be >= 0 m/s, got {getattr(cfg.people, key)}")
+    t_max = cfg.people.speed_max if cfg.people.target_speed_max is None else cfg.people.target_speed_max
+    if not 0.0 < cfg.people.target_speed_min <= t_max:
+        raise ConfigError(f"people.target_speed_min/target_speed_max: need 0 < min <= max m/s, got "
+                          f"{cfg.people.target_speed_min} and {t_max}")
     if cfg.people.frac_standing + cfg.people.frac_talking > 1.0:
         raise ConfigError("people.frac_standing + people.frac_talking: must not exceed 1")
     for lo, hi in (("stand_min_s", "stand_max_s"), ("sit_min_s", "sit_max_s"), ("talk_min_s", "talk_max_s"),

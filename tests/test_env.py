@@ -77,13 +77,34 @@ def test_observation_kinds(kind: str, shape: tuple) -> None:
     assert obs.shape == shape == env.observation_shape
 
 
+@functools.cache
+def _reset_physics_batch(scenario: str = "walk"):
+    """Jitted, vmapped ``reset_physics`` (keys (B,), physics params) -> (states, sensing): one compile per scenario
+    for every test that draws many resets (jitted: 4x faster than the eager vmap)."""
+    env, _, _ = _env(scenario)
+    return jax.jit(jax.vmap(lambda k, phys: reset_physics(k, phys, env.static), in_axes=(0, None)))
+
+
 def test_robot_starts_behind_visible_target() -> None:
-    env, params, _ = _env("walk")
+    _, params, _ = _env("walk")
     keys = jax.random.split(jax.random.key(3), 64)
-    st, sensing = jax.jit(jax.vmap(lambda k: reset_physics(k, params.physics, env.static)))(keys)  # jit: 4x eager
+    st, sensing = _reset_physics_batch("walk")(keys, params.physics)
     d = np.linalg.norm(np.asarray(st.people.pos[:, 0] - st.robot.pose[:, :2]), axis=-1)
     assert (d > 0.55).all() and (d < 1.6).all()
     assert np.asarray(sensing.visible[:, 0]).mean() > 0.95
+
+
+def test_target_speed_clip_is_config() -> None:
+    # people.target_speed_max (traced) caps the user's desired speed; the draws below the cap are unchanged
+    _, params, _ = _env("walk")
+    keys = jax.random.split(jax.random.key(5), 256)
+    draw = _reset_physics_batch("walk")
+    base = np.asarray(draw(keys, params.physics)[0].people.desired_speed[:, 0])
+    capped = np.asarray(draw(keys, _with_sim(params, target_speed_max=1.1).physics)[0].people.desired_speed[:, 0])
+    assert base.max() > 1.1 and base.min() >= 0.3  # the default clip [0.3, 1.8] lets faster users through
+    np.testing.assert_array_equal(capped, np.minimum(base, np.float32(1.1)))
+    with pytest.raises(ConfigError, match="people.target_speed_min/target_speed_max"):
+        make_env(load_config("configs/base.yaml", ["people.target_speed_max=0.2"]))
 
 
 def test_time_limit_truncates_not_terminates() -> None:
