@@ -150,7 +150,7 @@ def _per_case_init(k: int, n_others: int, terms: tuple[str, ...]) -> dict[str, A
         "intrusions": jnp.zeros((k,), jnp.int32), "intrusion_steps": jnp.zeros((k,), jnp.int32),
         "zone_steps": jnp.zeros((k,), jnp.int32), "jerk_abs": jnp.zeros((k, 2), jnp.float32),
         "collision_with": jnp.zeros((k,), jnp.int32), "lost_outrun": zb, "lost_in_window": zb,
-        "end_phase": jnp.full((k,), -1, jnp.int32), "target_excess_mps": jnp.zeros((k,), jnp.float32),
+        "end_phase": jnp.full((k,), -1, jnp.int32),
     }
 
 
@@ -178,12 +178,12 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
     geo = jax.vmap(others_geometry, in_axes=(0, None, None))
     zone = jax.vmap(in_preferred_zone, in_axes=(0, 0, 0, 0, None))
     _, clear0, act0 = geo(states, r_robot, r_person)
-    acc0 = _per_case_init(k, clear0.shape[1], tuple(terms))
     # the user's preferred walking speed minus the robot's top speed: > 0 is a user the robot cannot keep up
     # with on open ground (the social force drives the user toward its desired speed)
-    acc0["target_excess_mps"] = states.people.desired_speed[:, 0] - phys.robot.v_max
+    excess = states.people.desired_speed[:, 0] - phys.robot.v_max
     carry0 = {
-        "obs": obs, "state": states, "acc": acc0,
+        "obs": obs, "state": states,
+        "acc": {**_per_case_init(k, clear0.shape[1], tuple(terms)), "target_excess_mps": excess},
         "inside": act0 & (clear0 < mp.personal_space_m), "prev_a": jnp.zeros((k, 2), jnp.float32),
     }
 
