@@ -8,7 +8,9 @@ the suite is bound by XLA compiling on the CPU, not by running.  Two settings cu
    ``pytest -n 2`` runs two worker processes.  JAX's persistent cache stores each compiled executable on disk,
    keyed by the program, the compile options and the jax/jaxlib release, so a second compile of the same
    program becomes a file read (an env reset + step: 20 s -> 4 s here).  A stale entry cannot be hit: a
-   changed program has a different key.  Where: ``$JAX_COMPILATION_CACHE_DIR`` when it is set, else
+   changed program has a different key.  Entries are written without a lock (JAX's default, unbounded cache):
+   an entry the other worker reads while it is half written fails to load, and JAX warns and compiles
+   instead.  Where: ``$JAX_COMPILATION_CACHE_DIR`` when it is set, else
    ``.pytest_cache/jax`` in the repository (git-ignored; delete it to start cold).
 2. **LLVM at -O1 for the tests** (``--xla_backend_optimization_level=1``; XLA's CPU default is higher).
    Measured on the 2-core CI-class machine, an env reset + step (``obs.kind=lid``): compile 19.0 s at the
