@@ -137,6 +137,11 @@ class PeopleConfig:
     # bump into the robot more (they can no longer back away from it); docs/RESULTS.md, "Session 7"
     target_backward_max_mps: float | None = None
 
+    @property
+    def target_speed_upper_mps(self) -> float:
+        """m/s, the upper clip of the target's desired speed: ``target_speed_max``, else the crowd's ``speed_max``."""
+        return self.speed_max if self.target_speed_max is None else self.target_speed_max
+
 
 @dataclass(frozen=True)
 class ScenarioConfig:

@@ -178,12 +178,8 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
     geo = jax.vmap(others_geometry, in_axes=(0, None, None))
     zone = jax.vmap(in_preferred_zone, in_axes=(0, 0, 0, 0, None))
     _, clear0, act0 = geo(states, r_robot, r_person)
-    # the user's preferred walking speed minus the robot's top speed: > 0 is a user the robot cannot keep up
-    # with on open ground (the social force drives the user toward its desired speed)
-    excess = states.people.desired_speed[:, 0] - phys.robot.v_max
     carry0 = {
-        "obs": obs, "state": states,
-        "acc": {**_per_case_init(k, clear0.shape[1], tuple(terms)), "target_excess_mps": excess},
+        "obs": obs, "state": states, "acc": _per_case_init(k, clear0.shape[1], tuple(terms)),
         "inside": act0 & (clear0 < mp.personal_space_m), "prev_a": jnp.zeros((k, 2), jnp.float32),
     }
 
@@ -229,7 +225,6 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
                 (new.target.phase == PH_WALK) & (new.target.dwell_kind > 0), PHASES.index("walk_on"),
                 new.target.phase),
                 acc["end_phase"]),
-            "target_excess_mps": acc["target_excess_mps"],
         }
         return {"obs": obs, "state": new, "acc": out, "inside": inside, "prev_a": a}, None
 
@@ -245,7 +240,9 @@ def rollout_from(env: AttendEnv, env_params: EnvParams, policy: BatchPolicy, key
         return (i < n_chunks) & ~jnp.all(c["acc"]["ended"])
 
     _, final = jax.lax.while_loop(more, chunk_body, (jnp.int32(0), carry0))
-    return final["acc"]
+    # the user's preferred walking speed minus the robot's top speed, fixed at the reset (not loop carry): > 0 is
+    # a user the robot cannot keep up with on open ground (the social force drives the user toward that speed)
+    return {**final["acc"], "target_excess_mps": states.people.desired_speed[:, 0] - phys.robot.v_max}
 
 
 def _mean_or_none(x: np.ndarray) -> float | None:
@@ -256,7 +253,8 @@ def _mean_or_none(x: np.ndarray) -> float | None:
 NEAR_BAND_MPS = 0.1
 
 
-def _by_target_speed(flag: dict[str, np.ndarray], excess: np.ndarray, band: float) -> dict[str, Any]:
+def _by_target_speed(flag: dict[str, np.ndarray], excess: np.ndarray) -> dict[str, Any]:
+    band = NEAR_BAND_MPS
     groups = {"slower": excess <= -band, "near": (excess > -band) & (excess <= 0.0), "faster": excess > 0.0}
     out: dict[str, Any] = {"near_band_mps": float(band)}
     for name, g in groups.items():
@@ -265,13 +263,12 @@ def _by_target_speed(flag: dict[str, np.ndarray], excess: np.ndarray, band: floa
     return out
 
 
-def summarise_protocol(per_case: dict[str, Any], dt: float, near_band_mps: float = NEAR_BAND_MPS
-                       ) -> dict[str, Any]:
+def summarise_protocol(per_case: dict[str, Any], dt: float) -> dict[str, Any]:
     """The report of one protocol run (host side, JSON-ready; see the module docstring for each metric).
 
     ``by_target_speed``: the outcomes split by the user's desired walking speed ``s`` against the robot's top
     speed ``v_max`` (``target_excess_mps`` = s - v_max): ``faster`` (s > v_max: on open ground the user walks
-    away from the robot), ``near`` (v_max - ``near_band_mps`` < s <= v_max) and ``slower`` (the rest).
+    away from the robot), ``near`` (v_max - :data:`NEAR_BAND_MPS` < s <= v_max) and ``slower`` (the rest).
 
     ``avg_duration_s``: mean duration [s] of the goal episodes (None without any); ``avg_duration_all_s``:
     over all episodes.  ``avg_reward``: mean over trials of the summed reward, total and per term.
@@ -313,7 +310,7 @@ def summarise_protocol(per_case: dict[str, Any], dt: float, near_band_mps: float
         "lost_target_faster_than_robot": int(np.asarray(pc["lost_outrun"], bool).sum()),
         # lost episodes whose target was inside the window at the lost step (occluded: no beam on it)
         "lost_target_in_window": int(np.asarray(pc["lost_in_window"], bool).sum()),
-        "by_target_speed": _by_target_speed(flag, np.asarray(pc["target_excess_mps"]), near_band_mps),
+        "by_target_speed": _by_target_speed(flag, np.asarray(pc["target_excess_mps"])),
         "failures_by_phase": {
             o: {name: int((flag[o] & (np.asarray(pc["end_phase"]) == i)).sum()) for i, name in enumerate(PHASES)}
             for o in ("collision", "lost")},

@@ -130,7 +130,7 @@ class SimParams:
             speed_min=f(p.speed_min), speed_max=f(p.speed_max), vmax_factor=f(p.vmax_factor),
             target_speed_mean=f(p.target_speed_mean), target_speed_std=f(p.target_speed_std),
             target_speed_min=f(p.target_speed_min),
-            target_speed_max=f(p.speed_max if p.target_speed_max is None else p.target_speed_max),
+            target_speed_max=f(p.target_speed_upper_mps),
             height_mean=f(p.height_mean), height_std=f(p.height_std),
             seated_height_mean=f(p.seated_height_mean), seated_height_std=f(p.seated_height_std),
             frac_standing=f(p.frac_standing), frac_talking=f(p.frac_talking), waypoint_tol_m=f(p.waypoint_tol_m),
@@ -168,7 +168,7 @@ def check_config(cfg: Config) -> None:
     for key in ("backward_max_mps", "target_backward_max_mps"):
         if getattr(cfg.people, key) is not None and getattr(cfg.people, key) < 0.0:
             raise ConfigError(f"people.{key}: must be >= 0 m/s, got {getattr(cfg.people, key)}")
-    t_max = cfg.people.speed_max if cfg.people.target_speed_max is None else cfg.people.target_speed_max
+    t_max = cfg.people.target_speed_upper_mps
     if not 0.0 < cfg.people.target_speed_min <= t_max:
         raise ConfigError(f"people.target_speed_min/target_speed_max: need 0 < min <= max m/s, got "
                           f"{cfg.people.target_speed_min} and {t_max}")

@@ -36,11 +36,10 @@ from pathlib import Path
 _MIN_COMPILE_S = 1.0  # s, programs that compile faster than this are not worth a file (JAX's default)
 _TEST_OPT_LEVEL = "1"  # LLVM optimisation level of the tests' XLA CPU code (see above)
 
-if os.environ.get("ATTEND_TEST_XLA_OPT", _TEST_OPT_LEVEL) != "default":
-    _flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_backend_optimization_level" not in _flags:  # an explicit user choice wins
-        level = os.environ.get("ATTEND_TEST_XLA_OPT", _TEST_OPT_LEVEL)
-        os.environ["XLA_FLAGS"] = f"{_flags} --xla_backend_optimization_level={level}".strip()
+_level = os.environ.get("ATTEND_TEST_XLA_OPT", _TEST_OPT_LEVEL)
+_flags = os.environ.get("XLA_FLAGS", "")
+if _level != "default" and "xla_backend_optimization_level" not in _flags:  # an explicit XLA_FLAGS choice wins
+    os.environ["XLA_FLAGS"] = f"{_flags} --xla_backend_optimization_level={_level}".strip()
 
 if os.environ.get("ATTEND_TEST_JAX_CACHE", "1") != "0":
     _dir = os.environ.setdefault("JAX_COMPILATION_CACHE_DIR",
