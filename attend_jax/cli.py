@@ -10,7 +10,7 @@ from typing import Any
 
 def expected_errors() -> tuple[type[BaseException], ...]:
     from attend_jax.config import ConfigError
-    from attend_jax.world import WorldError
+    from attend_jax.sim.world import WorldError
 
     errs: list[type[BaseException]] = [ConfigError, WorldError, FileNotFoundError]
     try:

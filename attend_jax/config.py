@@ -199,7 +199,7 @@ class ObsConfig:
     # static, LDM only: one more channel, the user's route ahead: the distance from each cell to the path from
     # the detected user through its remaining waypoints (its plan, as a robot told the user's route would
     # know it), cut route_hint_m along the path, over window_m and capped at sqrt(2) like the LDM channels
-    # (attend_jax.maps.route_field).  Analytic, so the route beyond the window still shapes the field inside
+    # (attend_jax.obs.maps.route_field).  Analytic, so the route beyond the window still shapes the field inside
     # it.  Privileged beyond the paper, whose robot does not know where its user walks
     route_hint: bool = False
     route_hint_m: float = 3.0  # static: m, path length of the route drawn, from the user on
@@ -242,7 +242,7 @@ class EvalConfig:
 
 @dataclass(frozen=True)
 class DWAConfig:
-    """Knobs of the DWA attendant (:mod:`attend_jax.dwa`), the non-learned teacher behind ``train.expert =
+    """Knobs of the DWA attendant (:mod:`attend_jax.control.dwa`), the non-learned teacher behind ``train.expert =
     dwa | dwa_goal``, ``scripts/evaluate.py --policy dwa`` and ``scripts/train_dagger.py``.  A controller's
     settings, not the env's: they do not enter the evaluation case list.  The defaults were chosen from a
     handful of variants on 200 env2 cases (random routes; acc_w 1.5, horizon 20, w_pos 3, a 0.8 m side offset
@@ -288,12 +288,12 @@ class DWAConfig:
     # walks the target into the robot (most of the constant-velocity teacher's target collisions)
     plan_aware: bool = True
     # static: predict the people by rolling the simulator's own crowd model forward (the social force and
-    # the target's scenario machine, attend_jax.sim.people_step, with the robot driving on at its current
+    # the target's scenario machine, attend_jax.sim.step.people_step, with the robot driving on at its current
     # command) instead of the plan / constant-velocity guesses above.  The most privileged teacher: it sees
     # a walker's push on the target coming
     model_predict: bool = True
     # static (with model_predict false): predict the people with the social force from their current
-    # positions and velocities only (attend_jax.dwa.predict_people_tracks: everybody heads on at their
+    # positions and velocities only (attend_jax.control.dwa.predict_people_tracks: everybody heads on at their
     # current velocity and avoids the others, the walls and the robot; no goals, plans or scenario), the
     # prediction a robot could make from its tracks and a map.  Overrides plan_aware
     sf_predict: bool = False
@@ -469,9 +469,10 @@ def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] 
     data: dict = {}
     label = "defaults"
     if path is not None:
-        p = Path(path)
-        data = _read_yaml(p)
-        label = str(p)
+        from attend_jax.paths import resolve_config
+
+        data = _read_yaml(resolve_config(path))
+        label = str(path)
     for text in overrides:
         parts, value = parse_override(text)
         node = data

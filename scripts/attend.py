@@ -32,7 +32,7 @@ def main() -> None:
     args = ap.parse_args()
 
     def go() -> None:
-        from attend_jax.attend_demo import run_attend
+        from attend_jax.viz.attend_demo import run_attend
         from attend_jax.config import ConfigError, load_config
 
         if not Path(args.policies).is_dir():

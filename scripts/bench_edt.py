@@ -1,4 +1,4 @@
-"""Benchmark the exact EDT (attend_jax.maps.distance_transform) against scipy, and the full LDM observation.
+"""Benchmark the exact EDT (attend_jax.obs.maps.distance_transform) against scipy, and the full LDM observation.
 
     python scripts/bench_edt.py [--batch 4096] [--n 50] [--reps 5] [--json]
 
@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy import ndimage
 
-from attend_jax.maps import _edt_separable_full, distance_transform, ldm, local_maps
+from attend_jax.obs.maps import _edt_separable_full, distance_transform, ldm, local_maps
 
 
 def _time(fn, args, reps: int) -> tuple[float, float]:

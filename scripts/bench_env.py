@@ -4,10 +4,10 @@
 
 Prints one JSON object: env_steps_per_s per batch size (steady state, a jitted ``lax.fori_loop`` of
 ``--steps`` vmapped steps), compile_s (first call at the first size, including tracing), peak_rss_mb, the
-numpy reference's steps/s for one env (raycast + social force + kinematics, attend_jax.reference) and the
+numpy reference's steps/s for one env (raycast + social force + kinematics, reference) and the
 speed-up at B = 4096.  Observation and reward are not included (scripts/bench_obs.py measures those).
 ``--backend mjx`` runs the same step with ``sim.backend=mjx`` (MuJoCo MJX robot physics and the ``mjx.ray``
-corner-LRF scan, see attend_jax.sim); the JSON keys are the same plus ``backend``.
+corner-LRF scan, see attend_jax.sim.step); the JSON keys are the same plus ``backend``.
 """
 
 from __future__ import annotations
@@ -37,9 +37,9 @@ def main() -> None:
     import numpy as np
 
     from attend_jax.config import load_config
-    from attend_jax.env import make_env
-    from attend_jax.reference import integrate_people_np, raycast_np, social_force_np, unicycle_np
-    from attend_jax.sim import physics_step, reset_physics
+    from attend_jax.env.env import make_env
+    from reference import integrate_people_np, raycast_np, social_force_np, unicycle_np
+    from attend_jax.sim.step import physics_step, reset_physics
 
     cfg = load_config(args.config, [f"sim.backend={args.backend}"])
     env, params = make_env(cfg)

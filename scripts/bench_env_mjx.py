@@ -17,9 +17,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from attend_jax.mjx import MJXBackend
-from attend_jax.mjx.lidar import UST20_BEAMS, mjx_raycast
-from attend_jax.world import load_world
+from attend_jax.sim.mjx import MJXBackend
+from attend_jax.sim.mjx.lidar import UST20_BEAMS, mjx_raycast
+from attend_jax.sim.world import load_world
 
 
 def bench(world_path: str, batches: list[int], n_steps: int, max_people: int, n_site_beams: int,

@@ -15,7 +15,7 @@ Measured on this machine (2 CPU cores shared with other engineers' jobs, load av
 runs, jax 0.9.2, N = 50).  Final default-network run, ``python scripts/bench_learner.py --json
 --compare-loops`` (load ~4): actor 59.6k obs/s; updates 13.2k (32), 19.1k (256), 12.6k (1024) samples/s
 in lax.scan, 9.8k at 256 host-driven; compile 3.7 s.  Architecture comparison: see
-``attend_jax/agents/ddpg/networks.py``.
+``attend_jax/agents/networks.py``.
 """
 
 from __future__ import annotations
@@ -33,10 +33,10 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from attend_jax.agents.ddpg import losses, replay  # noqa: E402
-from attend_jax.agents.ddpg.networks import DEFAULT_NETWORK  # noqa: E402
+from attend_jax.agents.networks import DEFAULT_NETWORK  # noqa: E402
 from attend_jax.agents.ddpg.train import make_learner  # noqa: E402
 from attend_jax.config import load_config  # noqa: E402
-from attend_jax.stub_env import make_stub_factory  # noqa: E402
+from stub_env import make_stub_factory  # noqa: E402
 
 
 def _time(fn, n: int) -> float:

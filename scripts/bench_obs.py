@@ -13,7 +13,7 @@ taken of a traced param) falls back to params closed over as constants and is li
 ``params_as_constants``.  ``done_fraction``: the fraction of env steps that ended an episode (each one
 pays a reset inside the step).
 
-EDT: ``edt_maps_per_s`` = ``attend_jax.maps.distance_transform`` jit(vmap) over 4096 random N x N masks
+EDT: ``edt_maps_per_s`` = ``attend_jax.obs.maps.distance_transform`` jit(vmap) over 4096 random N x N masks
 (2 % occupied), steady state; ``scipy_edt_maps_per_s`` = ``scipy.ndimage.distance_transform_edt`` one map
 at a time.  Initial states come from one jitted batched reset at the largest size (the physics state does
 not depend on the observation kind), sliced for the smaller sizes.
@@ -76,8 +76,8 @@ def bench_env(
     import numpy as np
 
     from attend_jax.config import load_config
-    from attend_jax.env import make_env
-    from attend_jax.sim import reset_physics
+    from attend_jax.env.env import make_env
+    from attend_jax.sim.step import reset_physics
 
     env0, params0 = make_env(load_config(config, [f"obs.resolution={resolution}"]))
     reset = jax.jit(jax.vmap(lambda k, p: reset_physics(k, p, env0.static)[0], in_axes=(0, None)))
@@ -135,7 +135,7 @@ def bench_edt(n: int = 50, batch: int = 4096, repeats: int = 3, n_scipy: int = 2
     import numpy as np
     from scipy import ndimage
 
-    from attend_jax.maps import distance_transform
+    from attend_jax.obs.maps import distance_transform
 
     masks = np.random.default_rng(seed).random((batch, n, n)) < 0.02
     edt = jax.jit(jax.vmap(distance_transform))

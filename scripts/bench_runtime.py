@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from attend_jax.export import export_policy  # noqa: E402
+from attend_jax.policy_io.format import export_policy  # noqa: E402
 from attend_jax.runtime import (  # noqa: E402
     AttendantRuntime,
     PolicyRunner,
@@ -119,7 +119,7 @@ def bench(policy_dir: Path | None, resolution: int, steps: int, actor_reps: int)
         try:
             import onnxruntime as ort
 
-            from attend_jax.onnx_export import build_model
+            from attend_jax.policy_io.onnx import build_model
 
             so = ort.SessionOptions()
             so.intra_op_num_threads = 1

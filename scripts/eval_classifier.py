@@ -13,7 +13,7 @@ import json
 
 import numpy as np
 
-from attend_jax import classify_data as cd
+from attend_jax.classify import dataset as cd
 
 
 def _table(name: str, rep: dict, paper: dict | None) -> str:

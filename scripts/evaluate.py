@@ -3,11 +3,11 @@
     python scripts/evaluate.py --policy out/walk --trials 500 --json
     python scripts/evaluate.py --policy geometric --world configs/worlds/env2.yaml --trials 500 --json
 
-Case i = seed i, all cases vmapped, one episode each (definitions: attend_jax/evaluation.py).  ``--policy``
+Case i = seed i, all cases vmapped, one episode each (definitions: attend_jax/eval/protocol.py).  ``--policy``
 is an exported-policy directory (policy.json + policy.npz) or a baseline name: ``geometric`` (the
-non-learned attendant of attend_jax/baselines.py), ``geometric_smooth`` (the same, rate-limited to the
+non-learned attendant of attend_jax/control/geometric.py), ``geometric_smooth`` (the same, rate-limited to the
 reward's acceleration thresholds) or ``dwa`` (the predictive, acceleration-limited attendant of
-attend_jax/dwa.py, the learner's teacher).  The config is ``--config``, else configs/<policy's user state>.yaml,
+attend_jax/control/dwa.py, the learner's teacher).  The config is ``--config``, else configs/<policy's user state>.yaml,
 else configs/walk.yaml; ``--scenario`` overrides its user state; the world defaults to the config's
 env.test_world (env2).  Prints the case list's version, then the report (a table, or JSON with --json);
 compile and run times go to stderr.
@@ -41,7 +41,7 @@ def main() -> None:
 
     def go() -> None:
         from attend_jax.config import ConfigError
-        from attend_jax.evaluation import evaluate, protocol_config, training_dynamics_differences
+        from attend_jax.eval.protocol import evaluate, protocol_config, training_dynamics_differences
 
         if args.trials < 1:
             raise ConfigError(f"--trials: must be >= 1, got {args.trials}")

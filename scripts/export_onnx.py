@@ -15,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from attend_jax.onnx_export import check_against_numpy, export_tree  # noqa: E402
+from attend_jax.policy_io.onnx import check_against_numpy, export_tree  # noqa: E402
 
 
 def main() -> None:

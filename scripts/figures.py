@@ -2,7 +2,7 @@
 
     python scripts/figures.py [--out docs/figures] [--config configs/walk.yaml] [--set section.key=value]
 
-Builds the Fig. 5-like scene of :mod:`attend_jax.figures` (a reset of the env, then the robot and people
+Builds the Fig. 5-like scene of :mod:`attend_jax.viz.figures` (a reset of the env, then the robot and people
 placed by hand, perception and LIDAR noise off) and writes fig5_scene.png, fig6_local_maps.png,
 fig7_distance_maps.png, fig14_rewards.png, oi_panorama.png and lid_vector.png.
 """
@@ -38,7 +38,7 @@ def main() -> None:
     args = ap.parse_args()
 
     def go() -> None:
-        from attend_jax.figures import make_figures
+        from attend_jax.viz.figures import make_figures
 
         paths = make_figures(args.out, args.config, args.set, args.prior or None, seed=args.seed)
         for name, path in paths.items():

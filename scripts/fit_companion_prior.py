@@ -2,7 +2,7 @@
 
 Two-person groups, frames where both walk faster than --min-speed m/s; partner offset in the group-heading
 frame (heading = mean velocity direction; x forward, y left); two mirrored Gaussian lobes fitted to (x, |y|)
-(see attend_jax.prior.load_eth_ucy_dyads / fit_mirrored_lobes).
+(see attend_jax.reward.prior.load_eth_ucy_dyads / fit_mirrored_lobes).
 
     python scripts/fit_companion_prior.py [--data ../shared/data/eth_ucy] [--out configs/companion_prior_ethucy.yaml] [--json]
 """
@@ -15,7 +15,7 @@ import sys
 
 import numpy as np
 
-from attend_jax.prior import default_prior, fit_mirrored_lobes, load_eth_ucy_dyads, save_prior
+from attend_jax.reward.prior import default_prior, fit_mirrored_lobes, load_eth_ucy_dyads, save_prior
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -5,7 +5,7 @@ and wall time (issue 4's time to train), as a PNG, and the figures as JSON on st
         --out docs/figures/time_to_train.png [--threshold 0.9] [--title TEXT]
 
 Each run is a ``scripts/train.py`` output folder (its ``log.jsonl``; wall time is reconstructed from the
-logged env-steps/s, see ``attend_jax.reproduce``).  The JSON gives per run the evaluations (env steps, wall s,
+logged env-steps/s, see ``attend_jax.eval.reproduce``).  The JSON gives per run the evaluations (env steps, wall s,
 success rate), the best success rate and the wall time at which the success rate first reached
 ``--threshold`` (null if it never did).  Bad input (a folder without log.jsonl, a malformed --run) prints one
 line and exits with status 2.
@@ -32,7 +32,7 @@ def main() -> None:
     args = ap.parse_args()
 
     def go() -> None:
-        from attend_jax.curves import plot_curves, read_curves, time_to_success
+        from attend_jax.eval.curves import plot_curves, read_curves, time_to_success
 
         curves = {label: read_curves(p) for label, p in labelled_files(args.run, "--run", "log.jsonl").items()}
         plot_curves(curves, args.out, args.title)

@@ -28,7 +28,7 @@ def main() -> None:
 
     def go() -> None:
         from attend_jax.config import ConfigError
-        from attend_jax.plots import plot_outcome_bars
+        from attend_jax.eval.plots import plot_outcome_bars
 
         reports = {label: json.loads(p.read_text()) for label, p in labelled_files(args.report, "--report").items()}
         try:

@@ -33,8 +33,8 @@ def main() -> None:
 
     def go() -> None:
         from attend_jax.config import ConfigError
-        from attend_jax.evaluation import get_protocol, protocol_config
-        from attend_jax.trajectories import plot_trajectories, protocol_trajectories
+        from attend_jax.eval.protocol import get_protocol, protocol_config
+        from attend_jax.eval.trajectories import plot_trajectories, protocol_trajectories
 
         try:
             cases = [int(c) for c in args.cases.split(",") if c.strip()]

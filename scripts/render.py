@@ -2,7 +2,7 @@
 
     python scripts/render.py --config configs/combined.yaml --png out/world.png --gif out/episode.gif --steps 300
 
-The robot is driven by the geometric attendant (attend_jax.baselines) unless --policy DIR names an exported
+The robot is driven by the geometric attendant (attend_jax.control.geometric) unless --policy DIR names an exported
 policy (policy.npz + policy.json from scripts/train.py).
 """
 
@@ -31,7 +31,7 @@ def main() -> None:
 
     def go() -> None:
         from attend_jax.config import load_config
-        from attend_jax.rollout import render_episode
+        from attend_jax.viz.rollout import render_episode
 
         cfg = load_config(args.config, args.set)
         summary = render_episode(cfg, world=args.world, png=args.png, gif=args.gif, steps=args.steps,

@@ -6,7 +6,7 @@
     python scripts/reproduce.py table4 --budget-env-steps N [--only 25,50] ...
 
 table1: the user-state classifier (the paper's cascade and the HMM filter on the synthetic dataset of
-attend_jax/classify_data.py); writes <out>/table1.json and <out>/table1.md.
+attend_jax/classify/dataset.py); writes <out>/table1.json and <out>/table1.md.
 
 table3 (LID, LM, LDM, OI at 50x50) / table4 (LDM at N = 25, 38, 50, 75, 100): for each row, trains one
 policy (the config's train section: DDPG by default; --set train.* chooses TD3 / BC / demonstrations) on env1 (configs/walk.yaml + the row's obs.kind / obs.resolution + --set overrides) for
@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> None:
     command = "python scripts/reproduce.py " + shlex.join(sys.argv[1:] if argv is None else argv)
 
     def go() -> None:
-        from attend_jax import reproduce as rp
+        from attend_jax.eval import reproduce as rp
         from attend_jax.config import ConfigError
 
         out = Path(args.out)

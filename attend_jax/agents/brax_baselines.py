@@ -1,17 +1,17 @@
 """brax's own SAC and PPO trained on the attendant env, exported in our policy format.
 
 ``train_brax(algo, cfg, out_dir, num_timesteps, seed)`` trains ``brax.training.agents.{sac,ppo}.train`` on
-:class:`attend_jax.brax_env.BraxAttendEnv` (the config's training world ``env.world`` and scenario
-``env.user_state``) through our :func:`attend_jax.brax_env.wrap_for_brax_training` (fresh auto-reset; brax's
+:class:`attend_jax.env.brax_env.BraxAttendEnv` (the config's training world ``env.world`` and scenario
+``env.user_state``) through our :func:`attend_jax.env.brax_env.wrap_for_brax_training` (fresh auto-reset; brax's
 ``episode_length`` = the env's time limit in steps, so time limits reach brax as ``truncation``), then writes
-``policy.npz`` + ``policy.json`` (:mod:`attend_jax.export`), so ``scripts/evaluate.py --policy OUT_DIR`` and
+``policy.npz`` + ``policy.json`` (:mod:`attend_jax.policy_io.format`), so ``scripts/evaluate.py --policy OUT_DIR`` and
 the numpy runtime run it like a DDPG policy.
 
 **Observation.** brax's networks are MLPs over a vector, so the observation must be ``obs.kind=lid`` (the
 flat LID vector, ``(n_beams + 4 + 4 k_others,)``); any other kind is a :class:`ConfigError`.
 
 **Network.** The exported format rebuilds an actor by name (``policy.json`` ``network``); the one vector
-architecture it has is ``mlp`` (:mod:`attend_jax.agents.ddpg.networks`): ``dense(256) relu -> dense(256)
+architecture it has is ``mlp`` (:mod:`attend_jax.agents.networks`): ``dense(256) relu -> dense(256)
 relu -> dense(2) tanh``.  So brax's policy network is built as ``hidden_layer_sizes=(256, 256)`` with ReLU
 (brax SAC's default; PPO's default, 4 x 32 swish, is replaced), with brax's default ``tanh_normal``
 distribution: the MLP's last layer outputs ``(loc (2,), scale (2,))`` and the DETERMINISTIC action is
@@ -66,7 +66,7 @@ import yaml
 from attend_jax.config import Config, ConfigError, save_config
 
 ALGOS = ("sac", "ppo")
-#: the exported ``mlp`` layout (attend_jax/agents/ddpg/networks.py NETWORKS["mlp"])
+#: the exported ``mlp`` layout (attend_jax/agents/networks.py NETWORKS["mlp"])
 HIDDEN = (256, 256)
 ACTION_SIZE = 2
 
@@ -199,9 +199,9 @@ def export_brax_policy(out_dir: str | Path, algo: str, params: Sequence[Any], cf
     """Write ``policy.npz`` + ``policy.json`` for brax's returned ``params`` (``(normalizer, policy, ...)``)."""
     import brax
 
-    from attend_jax.agents.ddpg.networks import NETWORKS
-    from attend_jax.env import make_env
-    from attend_jax.export import export_policy
+    from attend_jax.agents.networks import NETWORKS
+    from attend_jax.env.env import make_env
+    from attend_jax.policy_io.format import export_policy
 
     cfg = brax_config(cfg)
     env, _ = make_env(cfg)
@@ -268,8 +268,8 @@ def train_brax(algo: Literal["sac", "ppo"], cfg: Config, out_dir: str | Path, nu
     from brax.training.agents.sac import train as sac
     from flax import linen
 
-    from attend_jax.brax_env import BraxAttendEnv, wrap_for_brax_training
-    from attend_jax.env import make_env
+    from attend_jax.env.brax_env import BraxAttendEnv, wrap_for_brax_training
+    from attend_jax.env.env import make_env
 
     if algo not in ALGOS:
         raise ConfigError(f"--algo: {algo!r} is not one of {', '.join(ALGOS)}")

@@ -1,6 +1,6 @@
 """DAgger (Ross, Gordon & Bagnell 2011): imitate a privileged non-learned attendant from the observation alone.
 
-The teacher is the env's ``expert_action`` (``train.expert``, default here ``dwa``: :mod:`attend_jax.dwa`),
+The teacher is the env's ``expert_action`` (``train.expert``, default here ``dwa``: :mod:`attend_jax.control.dwa`),
 which sees the true people state and the map; the student is the DDPG actor network (same architecture,
 same export, so ``scripts/evaluate.py`` and the numpy runtime run it unchanged) and sees only its
 observation (e.g. the LDM).  Each iteration:
@@ -34,12 +34,12 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from attend_jax.agents.ddpg import evaluate as ev
 from attend_jax.agents.ddpg import replay
-from attend_jax.agents.ddpg.networks import Actor, get_spec
 from attend_jax.agents.ddpg.train import TrainError, check_expert, env_keys
+from attend_jax.agents.networks import Actor, get_spec
 from attend_jax.config import save_config
-from attend_jax.export import export_policy
+from attend_jax.eval import rollout as ev
+from attend_jax.policy_io.format import export_policy
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,7 @@ class DaggerSettings:
     beta_decay: float = 0.85  # per iteration
     lr: float = 1.0e-3  # Adam learning rate of the student
     # what the student imitates: "" = the teacher's own action (train.expert); "dwa_goal" = the DWA's goal
-    # velocity, which a memoryless student can infer from its observation (see attend_jax.dwa)
+    # velocity, which a memoryless student can infer from its observation (see attend_jax.control.dwa)
     label: str = ""
 
     def check(self) -> None:
@@ -72,7 +72,7 @@ class DaggerSettings:
 
 def train_dagger(cfg: Any, out_dir: str | Path, settings: DaggerSettings = DaggerSettings(),
                  progress: bool = True) -> dict[str, Any]:
-    from attend_jax.env import make_env
+    from attend_jax.env.env import make_env
 
     settings.check()
     tc = cfg.train

@@ -1,4 +1,4 @@
-"""Numpy twin of :mod:`attend_jax.maps`: robot-centred local maps, exact EDT and LDM, without JAX.
+"""Numpy twin of :mod:`attend_jax.obs.maps`: robot-centred local maps, exact EDT and LDM, without JAX.
 
 Same geometry and the same float32 operation order as the JAX module, so the two agree cell for cell
 (``tests/test_runtime_parity.py`` checks it on random scenes for every resolution):

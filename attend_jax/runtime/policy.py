@@ -1,6 +1,6 @@
 """One exported policy as numpy ops: the robot runtime's actor (no JAX import).
 
-:class:`PolicyRunner` reads ``policy.json`` + ``policy.npz`` (written by :func:`attend_jax.export.export_policy`),
+:class:`PolicyRunner` reads ``policy.json`` + ``policy.npz`` (written by :func:`attend_jax.policy_io.format.export_policy`),
 resolves the layer table once into numpy callables and maps an observation to a normalised action in [-1, 1]
 and a command (v m/s, omega rad/s).  It also carries what the manifest says about the observation the policy was
 trained on (kind, shape, map geometry, the ego-motion and route channels), which
@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from attend_jax.export import load_policy
+from attend_jax.policy_io.format import load_policy
 from attend_jax.runtime.observations_np import ObsParams
 
 F32 = np.float32
@@ -28,7 +28,7 @@ def _relu(x: np.ndarray) -> np.ndarray:
 class PolicyRunner:
     """One exported policy: ``policy.json`` + ``policy.npz`` compiled into a list of numpy ops.
 
-    Same function as :func:`attend_jax.export.run_policy`, but the layer table is resolved once, and a
+    Same function as :func:`attend_jax.policy_io.format.run_policy`, but the layer table is resolved once, and a
     convolution with ``kernel == stride`` (the ``patch`` convs of ``conv_small``) is an exact reshape +
     matmul instead of a sliding-window einsum.
     """

@@ -4,8 +4,8 @@ Numpy only (``import attend_jax.runtime`` loads no JAX; a test checks it).  One 
 per control period (0.1 s):
 
 1. validate the inputs (below); on any problem return a command ramping to zero and ``info["reason"]``;
-2. classify the target with the paper's cascade (:mod:`attend_jax.classify_np`), smoothed by the HMM forward
-   filter (:mod:`attend_jax.temporal_np`) when ``RuntimeConfig.temporal``;
+2. classify the target with the paper's cascade (:mod:`attend_jax.classify.cascade_np`), smoothed by the HMM forward
+   filter (:mod:`attend_jax.classify.hmm_np`) when ``RuntimeConfig.temporal``;
 3. pick that state's policy (fallbacks below), build its observation from the scan and tracks exactly as the
    simulator does (:mod:`attend_jax.runtime.observations_np`), run the actor (numpy), scale by the policy's
    ``action_scale``;
@@ -15,7 +15,7 @@ Policy directory layout (what :meth:`AttendantRuntime.load` reads)
 ------------------------------------------------------------------
 ::
 
-    DIR/walk/policy.json + policy.npz     # written by attend_jax.export.export_policy
+    DIR/walk/policy.json + policy.npz     # written by attend_jax.policy_io.format.export_policy
     DIR/stand/...  DIR/sit/...  DIR/talk/...
     DIR/policy.json + policy.npz          # optional: one policy for every state without its own folder
 
@@ -57,7 +57,8 @@ from typing import Any
 
 import numpy as np
 
-from attend_jax import classify_np, temporal_np
+from attend_jax.classify import cascade_np as classify_np
+from attend_jax.classify import hmm_np as temporal_np
 from attend_jax.runtime.observations_np import (
     HIT_NONE,
     HIT_OTHER,

@@ -15,7 +15,7 @@ XLA-convolution nets got ~4x slower inside ``lax.scan`` (conv_strided: 1.1k scan
 
 Output directory: ``config.yaml``, ``log.jsonl``, ``tb/`` (TensorBoard), ``checkpoints/`` (orbax, the whole
 TrainState: networks, targets, optimiser states, OU noise, env states, replay, RNG, counters),
-``policy.npz`` + ``policy.json`` (see :mod:`attend_jax.export`).
+``policy.npz`` + ``policy.json`` (see :mod:`attend_jax.policy_io.format`).
 """
 
 from __future__ import annotations
@@ -32,9 +32,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from attend_jax.agents.ddpg import evaluate as ev
 from attend_jax.agents.ddpg import losses, replay
-from attend_jax.agents.ddpg.networks import Actor, Critic, NetSpec, get_spec
+from attend_jax.agents.networks import Actor, Critic, NetSpec, get_spec
+from attend_jax.eval import rollout as ev
 
 TRACE_COUNTS: dict[str, int] = {}
 """Number of times each jitted body was traced in this process (the retrace guard in tests reads it)."""
@@ -236,7 +236,7 @@ def params_finite(nets: losses.Nets) -> jax.Array:
 
 def check_expert(kind: str, key: str) -> None:
     """Raise :class:`TrainError` naming ``key`` unless ``kind`` is one of the env's expert kinds."""
-    from attend_jax.baselines import EXPERT_KINDS
+    from attend_jax.control.geometric import EXPERT_KINDS
 
     if kind not in EXPERT_KINDS:
         raise TrainError(f"{key}: unknown {kind!r} ({' | '.join(EXPERT_KINDS)})")
@@ -369,7 +369,7 @@ def _programs(cfg: Any, learner: Learner, eval_env: Any) -> tuple:
 
 
 def _default_factory() -> Callable:
-    from attend_jax.env import make_env  # lazy: the real env module may not exist yet
+    from attend_jax.env.env import make_env  # lazy: the real env module may not exist yet
 
     return make_env
 
@@ -402,7 +402,7 @@ def train(
 ) -> dict[str, Any]:
     """Train DDPG for ``cfg.train.total_env_steps`` env steps, writing into ``out_dir``.
 
-    env_factory(cfg, world=None) -> (env, params); defaults to ``attend_jax.env.make_env``.
+    env_factory(cfg, world=None) -> (env, params); defaults to ``attend_jax.env.env.make_env``.
     ``resume``: continue exactly from the newest checkpoint in ``out_dir/checkpoints`` (the saved
     ``config.yaml`` must match ``cfg`` except for ``train.total_env_steps``).
     Evaluation (``cfg.eval.train_trials`` deterministic episodes on ``cfg.env.test_world``) runs every
@@ -414,7 +414,7 @@ def train(
     import yaml
 
     from attend_jax.config import config_to_dict, save_config
-    from attend_jax.export import export_policy
+    from attend_jax.policy_io.format import export_policy
 
     TRACE_COUNTS.clear()
     out = Path(out_dir)
@@ -559,8 +559,8 @@ def train(
 
 def _with_initial_actor(ts: TrainState, policy_dir: str, env: Any, network: str) -> TrainState:
     """``ts`` with the actor, its target and a fresh actor optimiser state from an exported policy."""
-    from attend_jax.evaluation import _unflatten
-    from attend_jax.export import load_policy
+    from attend_jax.eval.protocol import _unflatten
+    from attend_jax.policy_io.format import load_policy
 
     p = Path(policy_dir)
     if not (p / "policy.json").is_file():
