@@ -60,6 +60,7 @@ from attend_jax.config import Config, ConfigError, load_config
 from attend_jax.env.env import AttendEnv, EnvParams, make_env
 from attend_jax.eval.rollout import OUTCOMES, case_step_keys, episode_step_limit, summarise
 from attend_jax.paths import resolve_path, resolve_world
+from attend_jax.policy_io.load import check_against_numpy, exported_actor
 from attend_jax.reward.rewards import body_frame_position
 from attend_jax.sim.robot import wrap_angle
 from attend_jax.sim.scenarios import PH_WALK
@@ -337,49 +338,10 @@ def case_list_version(cfg: Config, world_path: str | Path, trials: int) -> str:
 
 
 # -- policies ------------------------------------------------------------------------------------------------
-def _unflatten(arrays: dict[str, np.ndarray]) -> dict[str, Any]:
-    """``{"params/trunk/conv1_kernel": a}`` -> nested dicts (the inverse of the export's flattening)."""
-    tree: dict[str, Any] = {}
-    for name, a in arrays.items():
-        node = tree
-        *parents, leaf = name.split("/")
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = jnp.asarray(a)
-    return tree
 
 
-def exported_actor(policy_dir: str | Path) -> tuple[dict[str, Any], Callable[[jax.Array], jax.Array]]:
-    """``(meta, apply)`` for an exported policy: the flax Actor of ``meta["network"]`` rebuilt with the
-    exported arrays; ``apply(obs (K, *shape)) -> actions (K, 2)``, jittable.  Raises FileNotFoundError for
-    a missing directory, ConfigError without a network name, ValueError for an unknown one."""
-    from attend_jax.agents.networks import Actor, get_spec
-    from attend_jax.policy_io.format import load_policy
-
-    p = Path(policy_dir)
-    if not (p / "policy.json").is_file():
-        raise FileNotFoundError(f"{p}: no policy.json here (export one with scripts/train.py)")
-    meta, arrays = load_policy(p)
-    name = meta.get("network")
-    if not name:
-        raise ConfigError(f"{p}/policy.json: no 'network' name, cannot rebuild the actor")
-    spec = get_spec(name, tuple(meta["input"]["shape"]))
-    actor = Actor(spec)
-    variables = _unflatten(arrays)
-    return meta, lambda obs: actor.apply(variables, obs)
 
 
-def check_against_numpy(policy_dir: str | Path, apply: Callable[[jax.Array], jax.Array], obs: np.ndarray,
-                        atol: float = 1e-4) -> float:
-    """Max |JAX - numpy| action difference of the exported policy on ``obs`` (K, *shape); raises
-    ValueError above ``atol`` (the two forward passes must be the same function)."""
-    from attend_jax.policy_io.format import load_policy, run_policy
-
-    meta, arrays = load_policy(policy_dir)
-    err = float(np.max(np.abs(np.asarray(apply(jnp.asarray(obs))) - run_policy(meta, arrays, obs))))
-    if not err <= atol:
-        raise ValueError(f"{policy_dir}: JAX and numpy forward passes differ by {err} > {atol}")
-    return err
 
 
 def geometric_batch_policy(env: AttendEnv, params: EnvParams, smooth: bool = False) -> BatchPolicy:

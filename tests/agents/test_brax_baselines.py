@@ -30,8 +30,8 @@ from attend_jax.agents.brax_baselines import (
 )
 from attend_jax.agents.networks import NETWORKS
 from attend_jax.config import ConfigError, load_config
-from attend_jax.eval.protocol import exported_actor
 from attend_jax.policy_io.format import layer_table, load_policy, run_policy
+from attend_jax.policy_io.load import exported_actor
 from attend_jax.runtime.policy import PolicyRunner
 
 N_OBS = 744  # LID: 720 beams + 4 + 4 x 5 others

@@ -23,13 +23,13 @@ from attend_jax.eval.protocol import (
     Protocol,
     case_list_version,
     evaluate,
-    exported_actor,
     get_protocol,
     in_preferred_zone,
     protocol_config,
     summarise_protocol,
 )
 from attend_jax.policy_io.format import export_policy, load_policy, run_policy
+from attend_jax.policy_io.load import exported_actor
 from attend_jax.user_state import UserState
 
 ROOT = Path(__file__).resolve().parents[2]

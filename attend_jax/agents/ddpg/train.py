@@ -559,8 +559,8 @@ def train(
 
 def _with_initial_actor(ts: TrainState, policy_dir: str, env: Any, network: str) -> TrainState:
     """``ts`` with the actor, its target and a fresh actor optimiser state from an exported policy."""
-    from attend_jax.eval.protocol import _unflatten
     from attend_jax.policy_io.format import load_policy
+    from attend_jax.policy_io.load import unflatten
 
     p = Path(policy_dir)
     if not (p / "policy.json").is_file():
@@ -569,7 +569,7 @@ def _with_initial_actor(ts: TrainState, policy_dir: str, env: Any, network: str)
     if meta.get("network") != network or tuple(meta["input"]["shape"]) != tuple(env.observation_shape):
         raise TrainError(f"train.init_actor: {p} is a {meta.get('network')} actor for input "
                          f"{tuple(meta['input']['shape'])}, this run needs {network} for {tuple(env.observation_shape)}")
-    loaded = _unflatten(arrays)
+    loaded = unflatten(arrays)
     if jax.tree.structure(loaded) != jax.tree.structure(ts.nets.actor) or any(
             a.shape != b.shape for a, b in zip(jax.tree.leaves(loaded), jax.tree.leaves(ts.nets.actor), strict=True)):
         raise TrainError(f"train.init_actor: {p}/policy.npz does not match the actor's parameter shapes")
