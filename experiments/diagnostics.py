@@ -38,7 +38,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from attend_jax.config import Config, ConfigError, load_config
-from attend_jax.eval.protocol import case_list_version, get_protocol
+from attend_jax.eval.cases import case_list_version
+from attend_jax.eval.protocol import get_protocol
 from attend_jax.eval.rollout import case_step_keys
 from attend_jax.eval.trajectories import ENDS  # how an episode ends (collision and lost may share a step)
 from attend_jax.user_state import UserState

@@ -32,8 +32,8 @@ def main() -> None:
     args = ap.parse_args()
 
     def go() -> None:
-        from attend_jax.viz.attend_demo import run_attend
         from attend_jax.config import ConfigError, load_config
+        from attend_jax.viz.attend_demo import run_attend
 
         if not Path(args.policies).is_dir():
             raise FileNotFoundError(f"{args.policies}: policies directory not found")

@@ -35,10 +35,10 @@ def main() -> None:
     import jax
     import jax.numpy as jnp
     import numpy as np
+    from reference import integrate_people_np, raycast_np, social_force_np, unicycle_np
 
     from attend_jax.config import load_config
     from attend_jax.env.env import make_env
-    from reference import integrate_people_np, raycast_np, social_force_np, unicycle_np
     from attend_jax.sim.step import physics_step, reset_physics
 
     cfg = load_config(args.config, [f"sim.backend={args.backend}"])

@@ -59,8 +59,8 @@ def main(argv: list[str] | None = None) -> None:
     command = "python scripts/reproduce.py " + shlex.join(sys.argv[1:] if argv is None else argv)
 
     def go() -> None:
-        from attend_jax.eval import reproduce as rp
         from attend_jax.config import ConfigError
+        from attend_jax.eval import reproduce as rp
 
         out = Path(args.out)
         if args.table == "table1":

@@ -237,7 +237,8 @@ def evaluate_row(run_dir: str | Path, config: str | Path, overrides: Sequence[st
                  max_steps: int | None = None) -> dict[str, Any]:
     """The protocol report of the policy in ``run_dir`` (cached in ``run_dir/eval.json``); returns
     ``{"report": ..., "timing": {compile_s, run_s}, "cached": bool}``."""
-    from attend_jax.eval.protocol import case_list_version, evaluate, protocol_config
+    from attend_jax.eval.cases import case_list_version
+    from attend_jax.eval.protocol import evaluate, protocol_config
 
     run = Path(run_dir)
     cfg = protocol_config(str(run), str(config), None, tuple(overrides))

@@ -17,7 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from attend_jax.config import Config
-from attend_jax.eval.protocol import COLLISION_KINDS, get_protocol
+from attend_jax.eval.metrics import COLLISION_KINDS
+from attend_jax.eval.protocol import get_protocol
 from attend_jax.eval.rollout import case_step_keys
 from attend_jax.sim.step import collision_kind
 
@@ -31,7 +32,7 @@ def protocol_trajectories(policy: str, cfg: Config, cases: Sequence[int], world:
     ``target`` (T, 2) positions [m], ``others`` (T, P-1, 2) with NaN for inactive slots, ``user_state`` (T,)
     int, ``waypoint_idx`` (T,) int, the index into ``plan`` (W, 2) [m] of the waypoint the target heads for,
     ``end`` (one of :data:`ENDS`, or ``unfinished``), ``collision_with`` (a name in
-    :data:`attend_jax.eval.protocol.COLLISION_KINDS` when the case ended in a collision, else ``None``), ``steps``
+    :data:`attend_jax.eval.metrics.COLLISION_KINDS` when the case ended in a collision, else ``None``), ``steps``
     and ``dt`` [s].  Row 0 is the reset state."""
     proto = get_protocol(policy, cfg, world, max_steps)
     env, params, act = proto.env, proto.params, proto.batch_policy

@@ -18,16 +18,9 @@ import pytest
 
 from attend_jax.agents.networks import Actor, get_spec
 from attend_jax.config import load_config
-from attend_jax.eval.protocol import (
-    MetricParams,
-    Protocol,
-    case_list_version,
-    evaluate,
-    get_protocol,
-    in_preferred_zone,
-    protocol_config,
-    summarise_protocol,
-)
+from attend_jax.eval.cases import case_list_version
+from attend_jax.eval.metrics import MetricParams, in_preferred_zone, summarise_protocol
+from attend_jax.eval.protocol import Protocol, evaluate, get_protocol, protocol_config
 from attend_jax.policy_io.format import export_policy, load_policy, run_policy
 from attend_jax.policy_io.load import exported_actor
 from attend_jax.user_state import UserState
@@ -335,7 +328,7 @@ def test_evaluate_reuses_the_compiled_protocol(proto):
 
 def test_collision_kind_hand_placed():
     from attend_jax.env.env import make_env
-    from attend_jax.eval.protocol import COLLISION_KINDS
+    from attend_jax.eval.metrics import COLLISION_KINDS
     from attend_jax.sim.step import collision_kind
 
     cfg = protocol_config("geometric")

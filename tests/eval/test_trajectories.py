@@ -10,7 +10,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from attend_jax.eval.protocol import COLLISION_KINDS, get_protocol, protocol_config
+from attend_jax.eval.metrics import COLLISION_KINDS
+from attend_jax.eval.protocol import get_protocol, protocol_config
 from attend_jax.eval.trajectories import plot_trajectories, protocol_trajectories
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -137,7 +137,7 @@ def test_kalman_velocity_is_much_less_noisy_than_the_ema():
 
 def test_tracker_config_and_case_list():
     from attend_jax.config import load_config
-    from attend_jax.eval.protocol import case_list_version
+    from attend_jax.eval.cases import case_list_version
 
     assert PerceptionParams.from_config(PerceptionConfig(tracker="kalman")).kalman
     assert not PerceptionParams.from_config(PerceptionConfig()).kalman
