@@ -45,7 +45,7 @@ class EnvConfig:
     world: str = "configs/worlds/env1.yaml"  # training world file (relative to the repo root or absolute)
     test_world: str = "configs/worlds/env2.yaml"  # held-out world for evaluation
     dt: float = 0.1  # s, control period; one env step
-    time_limit_s: float = 0.0  # s; 0 = the spec default (90 s walk/combined, 45 s otherwise). Truncation.
+    time_limit_s: float = 0.0  # s, truncation; 0 = the default: 90 s for walk, stand, sit and talk, 180 s combined
     lost_after_s: float = 1.0  # s the target may stay unobserved before the episode ends as "lost"
     # m, side of the robot-centred square (aligned with the robot) that part of the target's disc must lie in
     # to count as observed (SPEC "Episode ends": the local-map window, 2.5 m).  An episode rule, kept apart
@@ -105,13 +105,15 @@ class PeopleConfig:
     speed_min: float = 0.6  # m/s
     speed_max: float = 1.8  # m/s
     vmax_factor: float = 1.3  # a person's speed limit = vmax_factor * desired speed
-    target_speed_mean: float = 1.0  # m/s, the elderly target's desired speed
+    target_speed_mean: float = 1.0  # m/s, the elderly target's desired speed ~ N(mean, std) ...
     target_speed_std: float = 0.15  # m/s
-    # m/s, the target's desired speed is clipped to [target_speed_min, target_speed_max]; null max = the crowd's
-    # speed_max (1.8 m/s).  The SPEC leaves the target's clip open, and with the robot's v_max of 1.2 m/s about
-    # 10 % of the draws are users the robot cannot keep up with on open ground (docs/RESULTS.md, "Session 9")
-    target_speed_min: float = 0.3
-    target_speed_max: float | None = None
+    # m/s, ... clipped to [target_speed_min, target_speed_max] (docs/MODEL.md: [0.5, 1.1], below the robot's
+    # v_max of 1.2 m/s, so the robot can always keep up on open ground); null max = the crowd's speed_max
+    target_speed_min: float = 0.5
+    target_speed_max: float | None = 1.1
+    # how the target's desired speed is drawn: "normal" (the model's N(mean, std), clipped as above) or
+    # "uniform" on [target_speed_min, target_speed_max] (the fast-user stress list: 1.1-1.5 m/s)
+    target_speed_dist: Literal["normal", "uniform"] = "normal"
     height_mean: float = 1.65  # m, standing height ~ N(mean, std)
     height_std: float = 0.07  # m
     seated_height_mean: float = 0.80  # m, detector height of a seated person
@@ -132,10 +134,10 @@ class PeopleConfig:
     # (median 0.7 m/s, in 24 % of the DWA teacher's walking cases; docs/RESULTS.md, "Session 7").  Static: a
     # cap adds the clamp to the compiled step, and without one the step is the uncapped program unchanged
     backward_max_mps: float | None = None
-    # m/s, the same cap for the target alone (the lower of the two applies to it): the user is not pushed
-    # back into its attendant, and the crowd keeps its plain dynamics.  Capping everybody made the walkers
-    # bump into the robot more (they can no longer back away from it); docs/RESULTS.md, "Session 7"
-    target_backward_max_mps: float | None = None
+    # m/s, the same cap for the target alone (the lower of the two applies to it).  Default 0: the social force
+    # never moves the user backwards along its own heading (a crowded person stops or steps aside; it is not
+    # shoved back into its attendant), while the crowd keeps its plain dynamics.  null = no cap
+    target_backward_max_mps: float | None = 0.0
 
     @property
     def target_speed_upper_mps(self) -> float:
@@ -214,7 +216,7 @@ class RewardConfig:
     w_episode_end: float = 1.0  # weight of the end-of-episode term
     acc_t_thresh: float = 0.3  # m/s^2, eq. (1)
     acc_r_thresh: float = 0.5235987755982988  # rad/s^2, eq. (2): pi/6
-    end_penalty: float = -10.0  # reward on collision or lost
+    end_penalty: float = -10.0  # reward per end event: collision and lost in one step give twice this
     far_m: float = 1.0  # m, eq. (5) switches to 1 - d beyond this distance
     d_sit: float = 1.3  # m, eq. (6)
     d_talk: float = 1.0  # m, eq. (7)
@@ -229,15 +231,13 @@ class RewardConfig:
 
 @dataclass(frozen=True)
 class EvalConfig:
-    trials: int = 500  # cases of the evaluation protocol (case i = seed i)
+    trials: int = 500  # cases of the evaluation protocol (case i = seed i), kept for reporting only
     every_steps: int = 200_000  # env steps between evaluations during training
-    train_trials: int = 64  # cases evaluated during training (a prefix of the protocol)
-    # put the walking / standing target on the test world's designated route during in-training evaluation,
-    # as the protocol (scripts/evaluate.py) does, so that its cases 0..train_trials-1 are the protocol's first
-    # cases and the training curves estimate the protocol's success.  false: random routes, as in sessions
-    # 1-5, which on env2 are easier (the DWA teacher: 434 / 500 goals there against 381 / 500 on the
-    # designated route; docs/RESULTS.md, "Session 6")
-    protocol_route: bool = True
+    train_trials: int = 64  # cases evaluated during training (and by DAgger's best-iteration selection)
+    # first seed of the in-training evaluation cases, on the test world's designated route like the protocol:
+    # seeds first_case .. first_case + train_trials - 1.  At least 10,000, so that training curves, checkpoint
+    # selection and tuning never see the protocol's cases 0-499 (a config error otherwise)
+    first_case: int = 10_000
 
 
 @dataclass(frozen=True)
@@ -292,24 +292,6 @@ class DWAConfig:
     # command) instead of the plan / constant-velocity guesses above.  The most privileged teacher: it sees
     # a walker's push on the target coming
     model_predict: bool = True
-    # static (with model_predict false): predict the people with the social force from their current
-    # positions and velocities only (attend_jax.control.dwa.predict_people_tracks: everybody heads on at their
-    # current velocity and avoids the others, the walls and the robot; no goals, plans or scenario), the
-    # prediction a robot could make from its tracks and a map.  Overrides plan_aware
-    sf_predict: bool = False
-    # static (with sf_predict): the user is predicted following its plan (its next waypoint, at its usual pace)
-    # instead of heading on at its current velocity; the others as sf_predict.  What a robot told the user's
-    # route (obs.route_hint) could predict from its tracks and a map
-    sf_route: bool = False
-    # m, the teacher avoids only the other people inside a square of this side around the robot now (robot
-    # frame), as a student's local map shows them (obs.window_m); 0 = everybody in the world (the default).
-    # A measure of what the map's range costs, not a teacher setting
-    sense_window_m: float = 0.0
-    # static (with model_predict): whose crowd-model prediction the teacher keeps.  "all" (the default);
-    # "target": the user is predicted by the crowd model (its route and scenario known) and the others by
-    # predict_people_tracks (no goals); "others": the reverse.  A measure of which intentions the teacher's
-    # lead over its students rests on, not a teacher setting
-    model_slots: str = "all"
     lead_steps: int = 3  # static: periods, lead_s for model_predict
     # static (with plan_aware): where the side spot is blocked by a wall or a static disc (a robot disc
     # there would keep less than spot_clear_m), take the other side, else fall in behind_m behind the target

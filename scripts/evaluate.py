@@ -36,6 +36,8 @@ def main() -> None:
     ap.add_argument("--chunk", type=int, default=50, help="steps per scan chunk between all-done checks")
     ap.add_argument("--backend", default=None, choices=["kinematic", "mjx"],
                     help="physics backend (default: the config's sim.backend); same cases on both")
+    ap.add_argument("--stress", default="", choices=["", "fast-users"],
+                    help="a stress list reported apart: fast-users = users at 1.1-1.5 m/s (its own case list)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
@@ -46,13 +48,13 @@ def main() -> None:
         if args.trials < 1:
             raise ConfigError(f"--trials: must be >= 1, got {args.trials}")
         sets = tuple(args.set) + ((f"sim.backend={args.backend}",) if args.backend else ())
-        cfg = protocol_config(args.policy, args.config, args.scenario, sets)
+        cfg = protocol_config(args.policy, args.config, args.scenario, sets, stress=args.stress)
         diff = training_dynamics_differences(args.policy, cfg)
         if diff:  # not an error: a policy may be tested under other dynamics on purpose
             print(f"note: {args.policy} was trained with {', '.join(diff)}; pass --set section.key=value to "
                   "evaluate under its training dynamics", file=sys.stderr)
         report, timing = evaluate(args.policy, cfg, world=args.world, trials=args.trials,
-                                  max_steps=args.max_steps, chunk=args.chunk)
+                                  max_steps=args.max_steps, chunk=args.chunk, stress=args.stress)
         print(f"compile {timing['compile_s']:.1f} s, run {timing['run_s']:.1f} s", file=sys.stderr)
         if args.json:
             print(json.dumps(report, indent=2))

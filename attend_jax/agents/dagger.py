@@ -151,7 +151,7 @@ def train_dagger(cfg: Any, out_dir: str | Path, settings: DaggerSettings = Dagge
 
     trials = cfg.eval.train_trials
     eval_fn = jax.jit(lambda p: ev.rollout_cases(eval_env, eval_params, actor.apply, p,
-                                                 jnp.arange(trials, dtype=jnp.int32),
+                                                 ev.training_case_ids(cfg),
                                                  ev.episode_step_limit(eval_env, cfg)))
 
     log = (out / "log.jsonl").open("w")

@@ -13,10 +13,8 @@ People prediction (the ``dwa`` config section, :class:`attend_jax.config.DWAConf
 (``model_predict``) the people are predicted by rolling the simulator's own crowd model forward
 (:func:`predict_people`: the social force and the target's scenario machine, :func:`attend_jax.sim.step.people_step`,
 with the robot driving on at its current command), so a walker's push on the target is seen coming; with
-``sf_predict`` (and ``model_predict`` off) the same social force is rolled forward from everybody's current
-position and velocity only, without goals or plans (:func:`predict_people_tracks`: what a robot could predict
-from its tracks and a map); with ``plan_aware`` only, the target walks its plan and the others keep
-their velocity; with neither, everybody keeps their velocity (the session-2 teacher).  Where the chosen side
+``plan_aware`` only, the target walks its plan and the others keep their velocity; with neither, everybody
+keeps their velocity.  Where the chosen side
 spot is blocked by a wall or a static disc, the other side is taken, else the spot straight behind the target
 (``fall_behind``).  Cost of one candidate (all terms summed over the horizon steps k = 1..H, time-weighted
 towards the end):
@@ -50,7 +48,7 @@ import jax.numpy as jnp
 from attend_jax.config import DWAConfig
 from attend_jax.control.geometric import preferred_offsets
 from attend_jax.sim.params import EnvStatic
-from attend_jax.sim.robot import to_body_frame, unicycle_step, wrap_angle
+from attend_jax.sim.robot import unicycle_step, wrap_angle
 from attend_jax.sim.scenarios import PH_WALK
 from attend_jax.sim.types import EnvState, TargetState
 
@@ -169,7 +167,7 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
         dw, dd = obstacle_clearances(q)
         return jnp.minimum(dw.min(-1), dd.min(-1))
 
-    use_model = (p.model_predict or p.sf_predict) and pred is not None
+    use_model = p.model_predict and pred is not None
     if use_model:
         pp, pv = pred
         t_future = pp[:h, 0]  # (H, 2)
@@ -214,13 +212,7 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
     dp = jnp.linalg.norm(xy[:, :, None, :] - fut[None], axis=-1) - robot_radius - person_radius  # (K, H, P)
     is_t = jnp.arange(ppl.pos.shape[0]) == 0
     marg = jnp.where(is_t, p.target_margin_m, p.margin_m)
-    # dwa.sense_window_m: the others seen now, i.e. inside a square of that side around the robot (robot
-    # frame), are the only ones the cost avoids; 0 = everybody (the default)
-    seen = ppl.active
-    if p.sense_window_m > 0.0:  # static: the default's program is unchanged
-        in_sq = jnp.max(jnp.abs(to_body_frame(ppl.pos, pose)), axis=-1) <= 0.5 * p.sense_window_m
-        seen = seen & (is_t | in_sq)
-    dp = jnp.where(seen, dp, 1e3)
+    dp = jnp.where(ppl.active, dp, 1e3)
     # walls and static discs
     dwall, ddisc = obstacle_clearances(xy)  # (K, H, S), (K, H, C)
     clear = jnp.concatenate([dp, dwall, ddisc], axis=-1)  # (K, H, N)
@@ -264,56 +256,3 @@ def predict_people(state: EnvState, phys: PhysicsParams, static: EnvStatic, step
 
     _, (pos, vel) = jax.lax.scan(body, (state.people, state.target, state.robot.pose), None, length=steps)
     return pos, vel
-
-
-def predict_people_tracks(state: EnvState, phys: PhysicsParams, static: EnvStatic, steps: int,
-                          route: bool = False) -> tuple[jax.Array, jax.Array]:
-    """Like :func:`predict_people` (same output), but from what a robot could know: every person's position
-    and velocity now and the map, no goals, plans or scenario.  Each person keeps heading in its current
-    direction at its current speed (the driving term of the social force) and avoids the others, the walls,
-    the static discs and the robot driving on at its current command, for ``DWAParams.sf_predict``.  It
-    shows a walker's push on the target coming, but not a turn at a waypoint.  With ``route`` (static,
-    ``DWAParams.sf_route``) the user instead heads for its next plan waypoint at its usual pace
-    (max(current speed, desired speed)) and its scenario machine advances along the plan: what a robot told
-    the user's route could predict (the others still head on at their current velocity)."""
-    from attend_jax.sim.scenarios import target_held, target_intent, target_update
-    from attend_jax.sim.social_force import integrate_people, social_force, speed_limit
-
-    ppl, w, sp = state.people, phys.world, phys.sim
-    speed0 = jnp.linalg.norm(ppl.vel, axis=-1)
-    gdir0 = jnp.where(speed0[:, None] > 1e-6, ppl.vel / jnp.maximum(speed0, 1e-6)[:, None], 0.0)
-    vmax = speed_limit(speed0, sp.vmax_factor)
-    slot0 = jnp.arange(static.max_people) == 0
-    feels = ~slot0 | static.target_repelled_by_robot
-    if route:  # static: the user heads for its next waypoint at its usual pace, its scenario machine advancing
-        user_speed = jnp.maximum(speed0[0], ppl.desired_speed[0])
-        vmax = vmax.at[0].set(sp.vmax_factor * user_speed)
-
-    def body(c: tuple, _: None) -> tuple:
-        pos, vel, pose, tgt = c
-        pose = unicycle_step(pose, state.robot.cmd, sp.dt)
-        robot_vel = state.robot.cmd[0] * jnp.stack([jnp.cos(pose[2]), jnp.sin(pose[2])])
-        gdir, speed, frozen = gdir0, speed0, ~ppl.active
-        if route:
-            tdir, walks = target_intent(tgt, pos[0], sp)
-            gdir, speed = gdir.at[0].set(tdir), speed.at[0].set(jnp.where(walks, user_speed, 0.0))
-            frozen = frozen | (slot0 & target_held(tgt))
-        acc = social_force(pos, vel, gdir, speed, ppl.active, w.walls, w.wall_mask, state.discs, w.disc_mask,
-                           pose[:2], robot_vel, static.repelled_by_robot, phys.social, feels_robot=feels)
-        pos, vel = integrate_people(pos, vel, acc, vmax, sp.dt, frozen)
-        if route:
-            tgt, _ = target_update(tgt, ppl.replace(pos=pos, vel=vel), sp, static)
-        return (pos, vel, pose, tgt), (pos, vel)
-
-    _, (pos, vel) = jax.lax.scan(body, (ppl.pos, ppl.vel, state.robot.pose, state.target), None, length=steps)
-    return pos, vel
-
-
-def mix_predictions(model: tuple[jax.Array, jax.Array], tracks: tuple[jax.Array, jax.Array], keep: str
-                    ) -> tuple[jax.Array, jax.Array]:
-    """Positions and velocities (steps, P, 2) taken from the crowd model's prediction ``model``
-    (:func:`predict_people`) for the slots ``keep`` names and from ``tracks`` (:func:`predict_people_tracks`)
-    for the rest: ``"target"`` keeps slot 0 (the user), ``"others"`` every other slot (``dwa.model_slots``)."""
-    slot0 = jnp.arange(model[0].shape[1]) == 0
-    use_model = slot0 if keep == "target" else ~slot0
-    return tuple(jnp.where(use_model[None, :, None], m, t) for m, t in zip(model, tracks, strict=True))

@@ -151,18 +151,12 @@ class AttendEnv:
 
             return geometric_action(state, us, rp.v_max, rp.w_max, self.static.n_beams)
         if kind in ("dwa", "dwa_goal"):
-            from attend_jax.control.dwa import dwa_action, predict_people, predict_people_tracks
+            from attend_jax.control.dwa import dwa_action, predict_people
 
             ph, rw, d = params.physics, params.reward, self.dwa
             w = ph.world
             n_pred = d.horizon_steps + d.lead_steps
-            pred = (predict_people(state, ph, self.static, n_pred) if d.model_predict
-                    else predict_people_tracks(state, ph, self.static, n_pred, d.sf_route) if d.sf_predict
-                    else None)
-            if d.model_predict and d.model_slots != "all":  # static: dwa.model_slots, a diagnostic
-                from attend_jax.control.dwa import mix_predictions
-
-                pred = mix_predictions(pred, predict_people_tracks(state, ph, self.static, n_pred), d.model_slots)
+            pred = predict_people(state, ph, self.static, n_pred) if d.model_predict else None
             return dwa_action(state, us, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
                               w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.lost_window_m, rw.acc_t_thresh,
                               rw.acc_r_thresh, p=d, goal_velocity=kind == "dwa_goal", pred=pred)

@@ -13,33 +13,25 @@ from pathlib import Path
 from attend_jax.config import Config
 from attend_jax.paths import resolve_world
 
-CASE_LIST_FORMAT = "cases-v2"  # v2: the target takes the designated route
-
+#: v3: the modelling defaults of docs/MODEL.md v2 (the user's speed clip, no backward push, per-event end
+#: penalty, 90 s / 180 s limits); every field of the episode sections is hashed
+CASE_LIST_FORMAT = "cases-v3"
 
 #: config sections whose fields shape an episode (hashed into the case-list version)
 EPISODE_SECTIONS = ("env", "robot", "lidar", "people", "scenario", "perception")
 
 
-#: (section, field) -> default of the episode fields added after cases-v2 (hashed only when not default)
-LATER_FIELDS = {("robot", "acc_v_max"): 0.0, ("robot", "acc_w_max"): 0.0, ("perception", "tracker"): "ema",
-                ("perception", "accel_std"): 1.0, ("perception", "init_vel_std"): 1.0, ("env", "lost_window_m"): 2.5,
-                ("people", "backward_max_mps"): None, ("people", "target_backward_max_mps"): None,
-                ("people", "target_speed_min"): 0.3, ("people", "target_speed_max"): None}
-
-
-def case_list_version(cfg: Config, world_path: str | Path, trials: int) -> str:
-    """``cases-v2-<scenario>-n<trials>-<10 hex>``: the hash covers the world file's bytes, the scenario, the
-    number of trials and the config sections in :data:`EPISODE_SECTIONS` (``env`` without its world paths)."""
+def case_list_version(cfg: Config, world_path: str | Path, trials: int, tag: str = "", extra: bytes = b"") -> str:
+    """``cases-v3[-<tag>]-<scenario>-n<trials>-<10 hex>``: the hash covers the world file's bytes, the scenario,
+    the number of trials, the config sections in :data:`EPISODE_SECTIONS` (``env`` without its world paths) and
+    ``extra`` (e.g. the bytes of a replayed crowd).  ``tag`` names a special list (``fast-users``)."""
     d = asdict(cfg)
     fields = {s: d[s] for s in EPISODE_SECTIONS}
     fields["env"] = {k: v for k, v in fields["env"].items() if k not in ("world", "test_world")}
-    # fields added after cases-v2 was published count only when set away from their defaults, so the
-    # existing case lists keep their names
-    for (sec, key), default in LATER_FIELDS.items():
-        if fields[sec].get(key) == default:
-            fields[sec].pop(key, None)
     h = hashlib.sha256()
     h.update(CASE_LIST_FORMAT.encode())
     h.update(resolve_world(str(world_path)).read_bytes())
-    h.update(json.dumps({"trials": int(trials), "config": fields}, sort_keys=True).encode())
-    return f"{CASE_LIST_FORMAT}-{cfg.env.user_state}-n{int(trials)}-{h.hexdigest()[:10]}"
+    h.update(json.dumps({"trials": int(trials), "config": fields, "tag": tag}, sort_keys=True).encode())
+    h.update(extra)
+    name = f"{CASE_LIST_FORMAT}-{tag}" if tag else CASE_LIST_FORMAT
+    return f"{name}-{cfg.env.user_state}-n{int(trials)}-{h.hexdigest()[:10]}"

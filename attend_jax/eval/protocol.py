@@ -3,7 +3,7 @@
 **Cases.** Case ``i`` resets with ``jax.random.key(i)`` and its step ``t`` (0-based) uses
 ``fold_in(key(i), t + 1)``: the convention of :func:`attend_jax.eval.rollout.rollout_cases`, so a
 case is the same episode here, in the learner's in-training evaluation and whatever batch it runs in.  A
-case list is named by :func:`case_list_version`: ``cases-v2`` (these key rules and the metric definitions
+case list is named by :func:`case_list_version`: ``cases-v3`` (these key rules and the metric definitions
 below) plus a hash of the world file's bytes, the scenario, the number of trials and every config field
 that shapes an episode (``env`` without the world paths, ``robot``, ``lidar``, ``people``, ``scenario``,
 ``perception``).  The observation, reward weights and training settings are not part of it: they change
@@ -233,17 +233,27 @@ def geometric_batch_policy(env: AttendEnv, params: EnvParams, smooth: bool = Fal
 #: baselines that ``--policy`` accepts by name (everything else is an exported-policy directory)
 BASELINES = ("geometric", "geometric_smooth", "dwa")
 
+#: stress lists (``evaluate.py --stress NAME``): config overrides of a case list reported apart from the
+#: protocol's headline numbers.  ``fast-users``: users who walk faster than the default clip allows, drawn
+#: uniformly from 1.1-1.5 m/s (up to 0.3 m/s faster than the robot's 1.2 m/s)
+STRESS_LISTS: dict[str, tuple[str, ...]] = {
+    "fast-users": ("people.target_speed_dist=uniform", "people.target_speed_min=1.1", "people.target_speed_max=1.5"),
+}
+
 
 def protocol_config(policy: str, config: str | None = None, scenario: str | None = None,
-                    overrides: tuple[str, ...] = ()) -> Config:
+                    overrides: tuple[str, ...] = (), stress: str = "") -> Config:
     """The config of a protocol run.  Config file: ``config``, else ``configs/<policy.json user_state>.yaml``
     for an exported policy, else ``configs/walk.yaml``; ``scenario`` overrides ``env.user_state``.  An
     exported policy sets ``obs.kind`` / ``obs.resolution`` / ``obs.window_m`` / ``obs.t_pred_s`` /
     ``obs.ego_motion`` / ``obs.route_hint`` and the controller's ``robot.acc_v_max`` / ``acc_w_max`` (``action.acc_limits``) from
     its policy.json; the geometric attendant, which ignores the observation, gets ``obs.kind=lid`` (the
-    cheapest; observations do not change the episodes)."""
-    # SPEC "Evaluation protocol": the target walks the world's designated route
-    sets = ["env.designated_route=true", *overrides]
+    cheapest; observations do not change the episodes).  ``stress`` names one of :data:`STRESS_LISTS`, whose
+    overrides come before ``overrides``."""
+    if stress and stress not in STRESS_LISTS:
+        raise ConfigError(f"--stress {stress!r}: not a stress list (have: {', '.join(STRESS_LISTS)})")
+    # docs/MODEL.md "Evaluation protocol": the target walks the world's designated route
+    sets = ["env.designated_route=true", *(STRESS_LISTS[stress] if stress else ()), *overrides]
     if policy in BASELINES:
         sets.append("obs.kind=lid")
         default = "configs/walk.yaml"
@@ -361,12 +371,14 @@ class Protocol:
         """Per-case arrays of :func:`rollout_from` (blocks until done)."""
         return jax.block_until_ready(self._call("run", keys, obs, states))
 
-    def report(self, per_case: dict[str, Any]) -> dict[str, Any]:
-        """The JSON report: identification, case-list version and :func:`summarise_protocol`."""
+    def report(self, per_case: dict[str, Any], stress: str = "") -> dict[str, Any]:
+        """The JSON report: identification, case-list version (tagged with the stress list's name, if any) and
+        :func:`summarise_protocol`."""
         trials = int(np.asarray(per_case["length"]).size)
         return {
             "policy": self.policy, "scenario": self.cfg.env.user_state, "world": self.env.world.name,
-            "case_list_version": case_list_version(self.cfg, self.world_path, trials),
+            "stress": stress or None,
+            "case_list_version": case_list_version(self.cfg, self.world_path, trials, tag=stress),
             "backend": self.cfg.sim.backend,
             "max_steps": self.max_steps, **summarise_protocol(per_case, float(self.cfg.env.dt)),
         }
@@ -386,16 +398,17 @@ def get_protocol(policy: str, cfg: Config, world: str | None = None, max_steps: 
 
 
 def evaluate(policy: str, cfg: Config, world: str | None = None, trials: int = 500,
-             max_steps: int | None = None, chunk: int = 50, mp: MetricParams = DEFAULT_METRICS
+             max_steps: int | None = None, chunk: int = 50, mp: MetricParams = DEFAULT_METRICS, stress: str = ""
              ) -> tuple[dict[str, Any], dict[str, float]]:
     """Run the protocol on cases 0..trials-1: ``policy`` is a name in :data:`BASELINES` or an
     exported-policy directory; ``world`` defaults to ``cfg.env.test_world`` (env2).  ``max_steps`` (default:
     the episode limit) cuts episodes short (for tests; cut cases count as ``unfinished``).  Returns
-    (report, timing [s]: ``compile_s`` (0 when this process already compiled it), ``run_s``)."""
+    (report, timing [s]: ``compile_s`` (0 when this process already compiled it), ``run_s``).  ``stress``: the
+    name of the stress list ``cfg`` was built with (:func:`protocol_config`), for the report."""
     proto = get_protocol(policy, cfg, world, max_steps, chunk, mp)
     c0 = proto.compile_s
     t0 = time.perf_counter()
     per_case = proto.run(*proto.reset(jnp.arange(trials, dtype=jnp.int32)))
     total = time.perf_counter() - t0
     compile_s = proto.compile_s - c0
-    return proto.report(per_case), {"compile_s": compile_s, "run_s": total - compile_s}
+    return proto.report(per_case, stress), {"compile_s": compile_s, "run_s": total - compile_s}

@@ -25,22 +25,41 @@ def case_step_keys(keys: jax.Array, t: jax.Array) -> jax.Array:
     return jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, t + 1)
 
 
+#: lowest seed an in-training evaluation case may have: the protocol's cases 0-499 are for reporting only
+FIRST_TUNING_CASE = 10_000
+
+
 def eval_config(cfg: Any) -> Any:
-    """The config that in-training evaluation builds its test-world env from: ``cfg`` with
-    ``env.designated_route = eval.protocol_route`` (true by default: the protocol's route, so in-training case
-    ``i`` is protocol case ``i``).  Every trainer (DDPG, sweeps, DAgger) evaluates through this."""
+    """The config that in-training evaluation builds its test-world env from: ``cfg`` with the target on the
+    world's designated route, as in the protocol.  Every trainer (DDPG, sweeps, DAgger) evaluates through this
+    and on the cases of :func:`training_case_ids`."""
     import dataclasses
 
-    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, designated_route=cfg.eval.protocol_route))
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, designated_route=True))
+
+
+def training_case_ids(cfg: Any, n: int | None = None) -> jax.Array:
+    """(n,) int32 seeds of the in-training evaluation cases (n defaults to ``eval.train_trials``):
+    ``eval.first_case`` on, never below :data:`FIRST_TUNING_CASE` (raises ConfigError naming the key)."""
+    from attend_jax.config import ConfigError
+
+    first = int(cfg.eval.first_case)
+    if first < FIRST_TUNING_CASE:
+        raise ConfigError(f"eval.first_case: in-training evaluation must use cases >= {FIRST_TUNING_CASE} (cases "
+                          f"0-499 are the protocol's, for reporting only), got {first}")
+    return jnp.arange(first, first + int(cfg.eval.train_trials if n is None else n), dtype=jnp.int32)
 
 
 def episode_step_limit(env: Any, cfg: Any) -> int:
     """Steps after which an episode has surely ended: ``env.max_episode_steps`` if the env has it, else the
-    config's time limit (SPEC: 90 s walk/combined, 45 s otherwise, when ``env.time_limit_s`` is 0) / dt."""
+    config's time limit (``env.time_limit_s``, or the default of :data:`attend_jax.sim.params.DEFAULT_TIME_LIMIT_S`
+    when it is 0) / dt."""
+    from attend_jax.sim.params import DEFAULT_TIME_LIMIT_S
+
     limit = getattr(env, "max_episode_steps", None)
     if limit is not None:
         return int(limit)
-    t = cfg.env.time_limit_s or (90.0 if cfg.env.user_state in ("walk", "combined") else 45.0)
+    t = cfg.env.time_limit_s or DEFAULT_TIME_LIMIT_S[cfg.env.user_state]
     return int(math.ceil(t / cfg.env.dt - 1e-9)) + 1
 
 

@@ -206,8 +206,8 @@ def reward_terms(
             r_pos = position_sit(xy[0], xy[1], params.d_sit, params.theta_sit, params.s_d, params.s_th)
         else:
             r_pos = position_talk(xy[0], xy[1], params.d_talk, params.theta_talk, params.s_d, params.s_th)
-    ended = jnp.logical_or(collided, lost)
-    r_end = jnp.where(ended, params.end_penalty, 0.0).astype(jnp.float32)
+    # one penalty per end event: a collision and a loss in the same step count twice (the paper's Table III)
+    r_end = (params.end_penalty * (jnp.asarray(collided, jnp.float32) + jnp.asarray(lost, jnp.float32))).astype(jnp.float32)
     total = (
         params.w_position * r_pos
         + params.w_trans_acc * r_trans

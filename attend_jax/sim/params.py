@@ -15,11 +15,9 @@ from flax import struct
 
 from attend_jax.config import Config
 
-#: values of dwa.model_slots (attend_jax.control.dwa.mix_predictions)
-DWA_MODEL_SLOTS = ("all", "target", "others")
-
-#: default time limits per scenario [s] (SPEC "Episode ends"), used when env.time_limit_s is 0
-DEFAULT_TIME_LIMIT_S = {"walk": 90.0, "combined": 90.0, "stand": 45.0, "sit": 45.0, "talk": 45.0}
+#: default time limits per scenario [s] (docs/MODEL.md "Episode ends"), used when env.time_limit_s is 0: the
+#: combined scenario's three dwells and whole route do not fit into 90 s
+DEFAULT_TIME_LIMIT_S = {"walk": 90.0, "stand": 90.0, "sit": 90.0, "talk": 90.0, "combined": 180.0}
 
 
 @dataclass(frozen=True)
@@ -90,6 +88,7 @@ class SimParams:
     target_speed_std: jax.Array
     target_speed_min: jax.Array  # m/s, clip of the target's desired speed
     target_speed_max: jax.Array  # m/s
+    target_speed_uniform: jax.Array  # bool, draw the target's speed uniformly on [min, max] instead of N(mean, std)
     height_mean: jax.Array  # m
     height_std: jax.Array
     seated_height_mean: jax.Array  # m
@@ -130,7 +129,7 @@ class SimParams:
             speed_min=f(p.speed_min), speed_max=f(p.speed_max), vmax_factor=f(p.vmax_factor),
             target_speed_mean=f(p.target_speed_mean), target_speed_std=f(p.target_speed_std),
             target_speed_min=f(p.target_speed_min),
-            target_speed_max=f(p.target_speed_upper_mps),
+            target_speed_max=f(p.target_speed_upper_mps), target_speed_uniform=jnp.bool_(p.target_speed_dist == "uniform"),
             height_mean=f(p.height_mean), height_std=f(p.height_std),
             seated_height_mean=f(p.seated_height_mean), seated_height_std=f(p.seated_height_std),
             frac_standing=f(p.frac_standing), frac_talking=f(p.frac_talking), waypoint_tol_m=f(p.waypoint_tol_m),
@@ -196,14 +195,6 @@ def check_config(cfg: Config) -> None:
     for key, lowest in (("horizon_steps", 1), ("lead_steps", 0)):
         if getattr(d, key) < lowest:
             raise ConfigError(f"dwa.{key}: must be >= {lowest} periods, got {getattr(d, key)}")
-    if d.model_slots not in DWA_MODEL_SLOTS:
-        raise ConfigError(f"dwa.model_slots: must be one of {' | '.join(DWA_MODEL_SLOTS)}, got {d.model_slots!r}")
-    if d.model_slots != "all" and not d.model_predict:
-        raise ConfigError(f"dwa.model_slots: {d.model_slots!r} splits the crowd-model prediction, which needs "
-                          "dwa.model_predict=true")
-    if d.sf_route and (d.model_predict or not d.sf_predict):
-        raise ConfigError("dwa.sf_route: acts on the track prediction, which needs dwa.sf_predict=true and "
-                          "dwa.model_predict=false")
     for key in ("acc_v", "acc_w"):
         if getattr(d, key) <= 0.0:
             raise ConfigError(f"dwa.{key}: must be > 0, got {getattr(d, key)}")
@@ -211,6 +202,6 @@ def check_config(cfg: Config) -> None:
         raise ConfigError(f"dwa.v_min: must lie in [-robot.v_max, robot.v_max) = [{-cfg.robot.v_max}, "
                           f"{cfg.robot.v_max}) m/s, got {d.v_min}")
     for key in ("w_pos", "w_heading", "w_clear", "w_collide", "w_visible", "w_acc", "margin_m", "target_margin_m",
-                "walk_side_m", "lead_s", "moving_mps", "spot_clear_m", "behind_m", "sense_window_m"):
+                "walk_side_m", "lead_s", "moving_mps", "spot_clear_m", "behind_m"):
         if getattr(d, key) < 0.0:
             raise ConfigError(f"dwa.{key}: must be >= 0, got {getattr(d, key)}")

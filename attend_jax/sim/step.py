@@ -217,8 +217,11 @@ def reset_physics(key: jax.Array, p: PhysicsParams, static: EnvStatic, mjx_backe
     pose = jnp.concatenate([r_xy, r_yaw[None]]).astype(jnp.float32)
 
     ppl = crowd.spawn_crowd(k_crowd, w, discs, jnp.stack([t_pos, r_xy]), sp, static, plan)
-    t_speed = jnp.clip(sp.target_speed_mean + sp.target_speed_std * jax.random.normal(k_tspeed),
-                       sp.target_speed_min, sp.target_speed_max)
+    t_speed = jnp.where(
+        sp.target_speed_uniform,
+        jax.random.uniform(k_tspeed, minval=sp.target_speed_min, maxval=sp.target_speed_max),
+        jnp.clip(sp.target_speed_mean + sp.target_speed_std * jax.random.normal(k_tspeed),
+                 sp.target_speed_min, sp.target_speed_max))
     ppl = ppl.replace(
         pos=ppl.pos.at[0].set(t_pos), yaw=ppl.yaw.at[0].set(heading), active=ppl.active.at[0].set(True),
         desired_speed=ppl.desired_speed.at[0].set(t_speed), face_yaw=ppl.face_yaw.at[0].set(heading),

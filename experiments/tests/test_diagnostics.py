@@ -45,7 +45,7 @@ def test_self_gap_is_zero_and_steps_match_the_protocol(walk_cfg, self_gap):
     assert sum(b["steps"] for b in rep["by_time_s"]) == rep["all"]["steps"]
     assert rep["by_time_s"][0]["steps"] == 4 * min(10, int(lengths.min()))  # the first second, while all live
     assert rep["first_step"]["steps"] == 4
-    assert rep["by_time_s"][-1]["to_s"] is None and rep["case_list_version"].startswith("cases-v2-walk-n4-")
+    assert rep["by_time_s"][-1]["to_s"] is None and rep["case_list_version"].startswith("cases-v3-walk-n4-")
     # every case either ended one way or was cut at STEPS; the protocol's own counts agree
     out = rep["outcomes"]
     pc = proto.report(proto.run(*proto.reset(jnp.arange(4, dtype=jnp.int32))))

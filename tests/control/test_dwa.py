@@ -131,140 +131,26 @@ def test_people_prediction_is_the_simulator_rolled_forward() -> None:
     assert np.all(steps > 0.01)
 
 
-def test_track_prediction_keeps_velocity_when_alone_and_deflects_when_people_meet() -> None:
-    # predict_people_tracks: a person with nobody and nothing near keeps its velocity exactly (oracle: the
-    # straight line pos + vel t); two people walking head on are pushed off that line, as the crowd model does
-    from attend_jax.control.dwa import predict_people_tracks
-
-    env, params, reset, _, _ = _env(crowd=6)
-    _, st = reset(jax.random.key(5), params)
-    ppl = st.people
-    active = jnp.zeros_like(ppl.active).at[0].set(True).at[1].set(True)
-    far = jnp.array([[500.0, 500.0], [520.0, 500.0]], jnp.float32)  # 20 m apart, far outside every wall
-    vel = jnp.array([[1.0, 0.2], [-0.8, 0.1]], jnp.float32)
-    pos = ppl.pos.at[:2].set(far)
-    st1 = st.replace(people=ppl.replace(pos=pos, vel=ppl.vel.at[:2].set(vel), active=active))
-    predict = jax.jit(lambda s: predict_people_tracks(s, params.physics, env.static, 8))
-    p1, v1 = predict(st1)
-    t = params.physics.sim.dt * np.arange(1, 9)[:, None]
-    np.testing.assert_allclose(np.asarray(p1[:, :2]), np.asarray(far)[None] + np.asarray(vel)[None] * t[..., None],
-                               atol=1e-4)
-    np.testing.assert_allclose(np.asarray(v1[:, :2]), np.broadcast_to(np.asarray(vel), (8, 2, 2)), atol=1e-5)
-    # head on, 1.5 m apart and slightly offset: both swerve (lateral velocity appears), unlike the straight line
-    meet = jnp.array([[500.0, 500.0], [501.5, 500.1]], jnp.float32)
-    st2 = st1.replace(people=st1.people.replace(pos=pos.at[:2].set(meet), vel=st1.people.vel.at[:2].set(
-        jnp.array([[1.0, 0.0], [-1.0, 0.0]], jnp.float32))))
-    p2, v2 = predict(st2)
-    assert float(jnp.abs(v2[:, :2, 1]).max()) > 0.05
-    shift = jnp.array([0.8, 0.0], jnp.float32)  # 8 periods at 1 m/s
-    cv_gap = float(jnp.linalg.norm(meet[0] + shift - (meet[1] - shift)))  # 0.14 m: they would overlap
-    assert float(jnp.linalg.norm(p2[-1, 0] - p2[-1, 1])) > cv_gap + 0.2
-
-
-@pytest.mark.parametrize("mode", ["constant", "plan", "model", "tracks", "tracks_route"])
+@pytest.mark.parametrize("mode", ["constant", "plan", "model"])
 def test_every_prediction_mode_gives_a_valid_action(mode: str) -> None:
-    from attend_jax.control.dwa import dwa_action, predict_people, predict_people_tracks
+    from attend_jax.control.dwa import dwa_action, predict_people
 
     env, params, reset, _, _ = _env(crowd=4)
     _, st = reset(jax.random.key(4), params)
-    d = DWAParams(plan_aware=mode != "constant", model_predict=mode == "model", sf_predict=mode.startswith("tracks"),
-                  sf_route=mode == "tracks_route")
+    d = DWAParams(plan_aware=mode != "constant", model_predict=mode == "model")
     ph, rp, rw, w = params.physics, params.physics.robot, params.reward, params.physics.world
     n = d.horizon_steps + d.lead_steps
-    pred = (predict_people(st, ph, env.static, n) if mode == "model"
-            else predict_people_tracks(st, ph, env.static, n, d.sf_route) if d.sf_predict else None)
+    pred = predict_people(st, ph, env.static, n) if mode == "model" else None
     a = dwa_action(st, st.target.user_state, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius,
                    w.walls, w.wall_mask, w.disc_mask, 0.5 * ph.sim.lost_window_m, rw.acc_t_thresh, rw.acc_r_thresh,
                    p=d, pred=pred)
     assert a.shape == (2,) and bool(jnp.all(jnp.isfinite(a))) and bool(jnp.all(jnp.abs(a) <= 1.0 + 1e-6))
     # the same mode chosen in the config's dwa section reaches the env's expert
     sets = ["obs.kind=lid", "env.crowd_min=4", "env.crowd_max=4", "lidar.noise=false", "perception.enabled=false",
-            f"dwa.plan_aware={str(mode != 'constant').lower()}", f"dwa.model_predict={str(mode == 'model').lower()}",
-            f"dwa.sf_predict={str(mode.startswith('tracks')).lower()}", f"dwa.sf_route={str(d.sf_route).lower()}"]
+            f"dwa.plan_aware={str(mode != 'constant').lower()}", f"dwa.model_predict={str(mode == 'model').lower()}"]
     env2, params2 = make_env(load_config("configs/walk.yaml", sets))
     assert env2.dwa == d
     np.testing.assert_allclose(np.asarray(jax.jit(lambda s: env2.expert_action(s, params2, "dwa"))(st)),
-                               np.asarray(a), atol=1e-6)
-
-
-def test_sense_window_hides_the_people_outside_it() -> None:
-    # oracle: a window that holds nobody gives the action of the same scene with the others made inactive
-    # (prediction by constant velocity, so the others' presence acts only through the cost); a window
-    # around the whole world gives the default action
-    from attend_jax.control.dwa import dwa_action
-
-    env, params, reset, _, _ = _env(crowd=8)
-    ph, rp, rw, w = params.physics, params.physics.robot, params.reward, params.physics.world
-    checked = 0
-    for seed in range(6):
-        _, st = reset(jax.random.key(seed), params)
-        # an other person 0.7 m ahead of the robot, walking towards it: it shapes the default action
-        pose = st.robot.pose
-        ahead = pose[:2] + 0.7 * jnp.array([jnp.cos(pose[2]), jnp.sin(pose[2])])
-        ppl = st.people.replace(pos=st.people.pos.at[1].set(ahead), active=st.people.active.at[1].set(True),
-                                vel=st.people.vel.at[1].set(-0.5 * jnp.array([jnp.cos(pose[2]), jnp.sin(pose[2])])))
-        st = st.replace(people=ppl, robot=st.robot.replace(cmd=jnp.array([0.8, 0.0], jnp.float32)))
-        alone = st.replace(people=ppl.replace(active=ppl.active.at[1:].set(False)))
-
-        def act(s, sense):
-            d = DWAParams(plan_aware=False, model_predict=False, sense_window_m=sense)
-            return np.asarray(dwa_action(s, s.target.user_state, rp.v_max, rp.w_max, ph.sim.dt, rp.radius,
-                                         ph.sim.person_radius, w.walls, w.wall_mask, w.disc_mask,
-                                         0.5 * ph.sim.lost_window_m, rw.acc_t_thresh, rw.acc_r_thresh, p=d))
-
-        full, none = act(st, 0.0), act(alone, 0.0)
-        if np.allclose(full, none):
-            continue  # this scene's others do not change the choice: nothing to tell apart
-        checked += 1
-        np.testing.assert_allclose(act(st, 0.01), none, atol=1e-6)
-        np.testing.assert_allclose(act(st, 1e4), full, atol=1e-6)
-    assert checked >= 1
-
-
-def test_route_aware_track_prediction_is_the_crowd_model_for_a_lone_user() -> None:
-    # oracle: alone, walking no faster than its desired speed, the user of the route-aware track prediction
-    # (dwa.sf_route) is the simulator's own crowd model (same intent, force and scenario machine); without the
-    # route it walks on straight and misses the next turn
-    from attend_jax.control.dwa import predict_people, predict_people_tracks
-
-    env, params, reset, step, _ = _env()
-    _, st = reset(jax.random.key(3), params)
-    for k in range(30):
-        _, st, *_ = step(jax.random.key(k), st, jnp.array([0.0, 0.0]), params)
-    assert float(jnp.linalg.norm(st.people.vel[0])) <= float(st.people.desired_speed[0]) + 1e-6
-    n = 60  # 6 s: long enough to pass a waypoint
-    model = predict_people(st, params.physics, env.static, n)[0][:, 0]
-    route = predict_people_tracks(st, params.physics, env.static, n, route=True)[0][:, 0]
-    straight = predict_people_tracks(st, params.physics, env.static, n)[0][:, 0]
-    np.testing.assert_allclose(np.asarray(route), np.asarray(model), atol=1e-4)
-    assert float(jnp.abs(straight - model).max()) > 0.3
-
-
-@pytest.mark.parametrize("keep", ["target", "others"])
-def test_model_slots_take_each_person_from_the_named_prediction(keep: str) -> None:
-    # oracle: the two full predictions computed separately; the expert under dwa.model_slots acts on the mix
-    from attend_jax.control.dwa import dwa_action, predict_people, predict_people_tracks
-
-    base, params, reset, _, _ = _env(crowd=4)  # the same static config: its states fit the env below
-    env, _ = make_env(load_config("configs/walk.yaml", [
-        "obs.kind=lid", "env.crowd_min=4", "env.crowd_max=4", "lidar.noise=false", "perception.enabled=false",
-        f"dwa.model_slots={keep}"]))
-    assert env.static == base.static
-    _, st = reset(jax.random.key(7), params)
-    ph, rp, rw, w, d = params.physics, params.physics.robot, params.reward, params.physics.world, env.dwa
-    n = d.horizon_steps + d.lead_steps
-    mp, tp = jax.jit(lambda s: (predict_people(s, ph, env.static, n), predict_people_tracks(s, ph, env.static, n)))(st)
-    # at the reset the people start from rest: the crowd model walks them off towards their goals, the
-    # track prediction keeps them standing
-    assert float(jnp.abs(mp[0][:, 0] - tp[0][:, 0]).max()) > 1e-3  # the user's two futures differ
-    assert float(jnp.abs(mp[0][:, 1:] - tp[0][:, 1:]).max()) > 1e-3  # and the others'
-    mine, theirs = (slice(0, 1), slice(1, None)) if keep == "target" else (slice(1, None), slice(0, 1))
-    mixed = tuple(jnp.zeros_like(m).at[:, mine].set(m[:, mine]).at[:, theirs].set(t[:, theirs])
-                  for m, t in zip(mp, tp, strict=True))
-    a = jax.jit(lambda s, pr: dwa_action(
-        s, s.target.user_state, rp.v_max, rp.w_max, ph.sim.dt, rp.radius, ph.sim.person_radius, w.walls,
-        w.wall_mask, w.disc_mask, 0.5 * ph.sim.lost_window_m, rw.acc_t_thresh, rw.acc_r_thresh, p=d, pred=pr))(st, mixed)
-    np.testing.assert_allclose(np.asarray(jax.jit(lambda s: env.expert_action(s, params, "dwa"))(st)),
                                np.asarray(a), atol=1e-6)
 
 
@@ -273,8 +159,6 @@ def test_dwa_section_bad_values_name_the_key() -> None:
 
     for sets, key in ((["dwa.n_v=1"], "dwa.n_v"), (["dwa.acc_w=0.0"], "dwa.acc_w"),
                       (["dwa.v_min=1.5"], "dwa.v_min"), (["dwa.w_collide=-1.0"], "dwa.w_collide"),
-                      (["dwa.horizon=3"], "dwa.horizon"), (["dwa.model_slots=user"], "dwa.model_slots"),
-                      (["dwa.model_slots=target", "dwa.model_predict=false"], "dwa.model_slots"),
-                      (["dwa.sf_route=true"], "dwa.sf_route")):
+                      (["dwa.horizon=3"], "dwa.horizon"), (["dwa.sf_route=true"], "dwa.sf_route")):
         with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
             make_env(load_config("configs/walk.yaml", sets))

@@ -95,14 +95,20 @@ def test_robot_starts_behind_visible_target() -> None:
 
 
 def test_target_speed_clip_is_config() -> None:
-    # people.target_speed_max (traced) caps the user's desired speed; the draws below the cap are unchanged
+    # the default clip keeps every user within [0.5, 1.1] m/s, below the robot's 1.2 m/s; people.target_speed_max
+    # (traced) moves the cap and leaves the draws below it unchanged; the stress list's uniform draw covers
+    # [1.1, 1.5] m/s (oracle: the clip of the same normal draws, the bounds of the uniform one)
     _, params, _ = _env("walk")
     keys = jax.random.split(jax.random.key(5), 256)
     draw = _reset_physics_batch("walk")
     base = np.asarray(draw(keys, params.physics)[0].people.desired_speed[:, 0])
-    capped = np.asarray(draw(keys, _with_sim(params, target_speed_max=1.1).physics)[0].people.desired_speed[:, 0])
-    assert base.max() > 1.1 and base.min() >= 0.3  # the default clip [0.3, 1.8] lets faster users through
-    np.testing.assert_array_equal(capped, np.minimum(base, np.float32(1.1)))
+    assert base.max() <= 1.1 + 1e-6 and base.min() >= 0.5 - 1e-6 and (base == np.float32(1.1)).any()
+    wide = np.asarray(draw(keys, _with_sim(params, target_speed_max=1.8).physics)[0].people.desired_speed[:, 0])
+    assert wide.max() > 1.1
+    np.testing.assert_array_equal(base, np.minimum(wide, np.float32(1.1)))
+    fast = np.asarray(draw(keys, _with_sim(params, target_speed_min=1.1, target_speed_max=1.5,
+                                           target_speed_uniform=jnp.bool_(True)).physics)[0].people.desired_speed[:, 0])
+    assert fast.min() >= 1.1 - 1e-6 and fast.max() <= 1.5 + 1e-6 and fast.std() > 0.08  # uniform: std 0.115
     with pytest.raises(ConfigError, match="people.target_speed_min/target_speed_max"):
         make_env(load_config("configs/base.yaml", ["people.target_speed_max=0.2"]))
 
@@ -404,17 +410,18 @@ def test_backward_limit_removes_only_the_excess_backward_speed() -> None:
                                                e.static))(st)
         return np.asarray(new.pos[0]), np.asarray(new.vel[0])
 
-    pos0, vel0 = step()  # the default: no cap
+    free = "people.target_backward_max_mps=null"  # the default caps the target at 0 m/s: switch it off
+    pos0, vel0 = step(free)  # no cap
     along0 = float(vel0 @ np.asarray(gdir))
     assert along0 < -0.4  # the driving term alone does not stop a 1 m/s backward motion in one period
     dt = float(params.physics.sim.dt)
     for limit in (0.0, 0.3):
         want = vel0 + (-limit - along0) * np.asarray(gdir)
         for key in ("backward_max_mps", "target_backward_max_mps"):  # the target-only cap: the same here
-            pos, vel = step(f"people.{key}={limit}")
+            pos, vel = step(free, f"people.{key}={limit}")
             np.testing.assert_allclose(vel, want, atol=1e-6)
             np.testing.assert_allclose(pos, np.asarray(st.people.pos[0]) + want * dt, atol=1e-6)
-    pos_big, vel_big = step("people.backward_max_mps=5.0")
+    pos_big, vel_big = step(free, "people.backward_max_mps=5.0")
     np.testing.assert_allclose(vel_big, vel0, atol=1e-7)
     np.testing.assert_allclose(pos_big, pos0, atol=1e-7)
     for key in ("backward_max_mps", "target_backward_max_mps"):
@@ -445,5 +452,5 @@ def test_target_backward_cap_leaves_the_crowd_alone() -> None:
 
     v0 = walker_vel()
     assert float(v0 @ np.asarray(gdir[j])) < -0.4
-    np.testing.assert_allclose(walker_vel("people.target_backward_max_mps=0.0"), v0, atol=1e-7)
+    np.testing.assert_allclose(walker_vel("people.target_backward_max_mps=null"), v0, atol=1e-7)  # default: 0.0
     assert float(walker_vel("people.backward_max_mps=0.0") @ np.asarray(gdir[j])) > -1e-6

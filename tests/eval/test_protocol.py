@@ -112,11 +112,11 @@ def test_no_goal_gives_null_duration():
 def test_case_list_version_names_what_shapes_the_episodes():
     cfg = load_config(ROOT / "configs/walk.yaml")
     v = case_list_version(cfg, ENV2, 500)
-    assert v.startswith("cases-v2-walk-n500-") and v == case_list_version(cfg, ENV2, 500)
+    assert v.startswith("cases-v3-walk-n500-") and v == case_list_version(cfg, ENV2, 500)
     assert v != case_list_version(cfg, ENV2, 499)
     assert v != case_list_version(cfg, "configs/worlds/env1.yaml", 500)
     assert v != case_list_version(load_config(ROOT / "configs/walk.yaml", ["people.radius=0.3"]), ENV2, 500)
-    assert case_list_version(load_config(ROOT / "configs/sit.yaml"), ENV2, 500).startswith("cases-v2-sit-")
+    assert case_list_version(load_config(ROOT / "configs/sit.yaml"), ENV2, 500).startswith("cases-v3-sit-")
     # what a policy sees or how it is scored does not change the cases
     assert v == case_list_version(load_config(ROOT / "configs/walk.yaml", ["obs.kind=lid", "reward.w_heading=2.0",
                                                                            "env.world=configs/worlds/env2.yaml"]),
@@ -311,7 +311,7 @@ def test_script_json_is_reproducible():
         assert o.returncode == 0, o.stderr
     assert outs[0].stdout == outs[1].stdout
     rep = json.loads(outs[0].stdout)
-    assert rep["trials"] == 2 and rep["case_list_version"].startswith("cases-v2-walk-n2-")
+    assert rep["trials"] == 2 and rep["case_list_version"].startswith("cases-v3-walk-n2-")
     bad = subprocess.run([sys.executable, str(ROOT / "scripts/evaluate.py"), "--policy", "/nonexistent"],
                          capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert bad.returncode == 2 and bad.stderr.startswith("error:")
@@ -359,29 +359,31 @@ def test_collision_kind_hand_placed():
     assert COLLISION_KINDS[int(kind(at(list(mid + 0.2 * n))))] == "static"
 
 
-def test_in_training_eval_resets_the_protocol_cases():
-    """The trainers' evaluation env (ev.eval_config) resets case i as the protocol does with eval.protocol_route
-    on (the default); with it off, the target starts on a random route.  The whole-episode check is the slow
-    test below."""
+def test_in_training_eval_cases_are_tuning_seeds_on_the_protocol_route():
+    """The trainers' evaluation cases (ev.training_case_ids) start at eval.first_case, none below 10,000, and
+    on ev.eval_config's env they reset exactly as the protocol resets the same seeds (designated route); a
+    first case below 10,000 is a config error naming the key.  The whole-episode check is the slow test below."""
+    from attend_jax.config import ConfigError
     from attend_jax.env.env import make_env
     from attend_jax.eval import rollout as ev
 
-    ids = jnp.arange(K, dtype=jnp.int32)
+    cfg = load_config("configs/walk.yaml", ["obs.kind=lid", f"eval.train_trials={K}"])
+    ids = ev.training_case_ids(cfg)
+    assert ids.shape == (K,) and int(ids.min()) >= 10_000 and int(ids[0]) == cfg.eval.first_case
+    assert ev.eval_config(cfg).env.designated_route
     _, _, states = get_protocol("geometric", protocol_config("geometric"), world=ENV2, max_steps=STEPS).reset(ids)
-    for route, same in (("true", True), ("false", False)):
-        cfg = load_config("configs/walk.yaml", ["obs.kind=lid", f"eval.protocol_route={route}"])
-        assert ev.eval_config(cfg).env.designated_route is same
-        env, ep = make_env(ev.eval_config(cfg), cfg.env.test_world)
-        _, st = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(jax.vmap(jax.random.key)(ids), ep)
-        assert np.allclose(np.asarray(st.people.pos[:, 0]), np.asarray(states.people.pos[:, 0])) is same
-        if same:
-            np.testing.assert_allclose(np.asarray(st.robot.pose), np.asarray(states.robot.pose))
+    env, ep = make_env(ev.eval_config(cfg), cfg.env.test_world)
+    _, st = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(jax.vmap(jax.random.key)(ids), ep)
+    np.testing.assert_allclose(np.asarray(st.people.pos[:, 0]), np.asarray(states.people.pos[:, 0]))
+    np.testing.assert_allclose(np.asarray(st.robot.pose), np.asarray(states.robot.pose))
+    with pytest.raises(ConfigError, match=r"eval\.first_case"):
+        ev.training_case_ids(load_config("configs/walk.yaml", ["eval.first_case=0"]))
 
 
 @pytest.mark.slow
 def test_in_training_eval_is_the_protocol_prefix(tmp_path):
-    """In-training evaluation (the trainers' rollout_cases on ev.eval_config's env) runs the protocol's own first
-    cases with eval.protocol_route on (the default); with it off, the target starts on a random route."""
+    """In-training evaluation (the trainers' rollout_cases on ev.eval_config's env) runs the protocol's episodes
+    of its tuning seeds (>= 10,000)."""
     from attend_jax.env.env import make_env
     from attend_jax.eval import rollout as ev
 
@@ -391,7 +393,7 @@ def test_in_training_eval_is_the_protocol_prefix(tmp_path):
     actor = Actor(spec, env.action_size)
     params = actor.init(jax.random.PRNGKey(3), jnp.zeros((1, *env.observation_shape), jnp.float32))
     export_policy(tmp_path, spec, jax.device_get(params), cfg, tuple(env.observation_shape), "lid")
-    ids = jnp.arange(K, dtype=jnp.int32)
+    ids = ev.training_case_ids(cfg, K)
     mine = jax.device_get(ev.rollout_cases(env, ep, actor.apply, params, ids, STEPS))
     proto = get_protocol(str(tmp_path), protocol_config(str(tmp_path)), world=ENV2, max_steps=STEPS, chunk=20)
     keys, obs, states = proto.reset(ids)
@@ -399,11 +401,6 @@ def test_in_training_eval_is_the_protocol_prefix(tmp_path):
     for k in ("length", "success", "collision", "lost", "ended"):
         np.testing.assert_array_equal(mine[k], theirs[k], err_msg=k)
     np.testing.assert_allclose(mine["return"], theirs["return"], rtol=1e-4, atol=1e-3)
-    # random routes: other starts for the same case ids
-    off = load_config("configs/walk.yaml", ["obs.kind=lid", "eval.protocol_route=false"])
-    env_off, ep_off = make_env(ev.eval_config(off), off.env.test_world)
-    _, st_off = jax.jit(jax.vmap(env_off.reset, in_axes=(0, None)))(jax.vmap(jax.random.key)(ids), ep_off)
-    assert not np.allclose(np.asarray(st_off.people.pos[:, 0]), np.asarray(states.people.pos[:, 0]))
 
 
 def test_training_dynamics_differences_name_the_fields(tmp_path):
@@ -412,12 +409,12 @@ def test_training_dynamics_differences_name_the_fields(tmp_path):
     from attend_jax.config import load_config, save_config
     from attend_jax.eval.protocol import protocol_config, training_dynamics_differences
 
-    save_config(load_config("configs/walk.yaml", ["people.target_backward_max_mps=0.0", "obs.window_m=4.0",
+    save_config(load_config("configs/walk.yaml", ["people.target_backward_max_mps=0.2", "obs.window_m=4.0",
                                                   "env.designated_route=false"]), tmp_path / "config.yaml")
     cfg = protocol_config("geometric")
     assert training_dynamics_differences(str(tmp_path), cfg) == [
-        "people.target_backward_max_mps=0.0 (protocol: None)"]
-    same = protocol_config("geometric", overrides=("people.target_backward_max_mps=0.0",))
+        "people.target_backward_max_mps=0.2 (protocol: 0.0)"]
+    same = protocol_config("geometric", overrides=("people.target_backward_max_mps=0.2",))
     assert training_dynamics_differences(str(tmp_path), same) == []
     assert training_dynamics_differences("geometric", cfg) == []
     assert training_dynamics_differences(str(tmp_path / "none"), cfg) == []

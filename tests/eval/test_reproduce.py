@@ -191,7 +191,7 @@ def test_read_curves_takes_a_dagger_logs_own_wall_time(tmp_path):
 
 def _fake_report(**kw) -> dict:
     rep = {"trials": 4, "goal": 1, "collision": 2, "lost": 3, "time_limit": 0, "avg_duration_s": 12.34,
-           "avg_duration_all_s": 5.56, "case_list_version": "cases-v2-walk-n4-0123456789",
+           "avg_duration_all_s": 5.56, "case_list_version": "cases-v3-walk-n4-0123456789",
            "avg_reward": {"total": -21.04, "relative_position": 1.26, "trans_acc": -3.0, "rot_acc": -0.34,
                           "heading": -8.94, "episode_end": -10.0}}
     rep.update(kw)
@@ -213,7 +213,7 @@ def test_table_markdown_puts_our_row_beside_the_papers():
                         "train": {"env_steps": 12345, "updates": 7, "wall_s": 9.87, "env_steps_per_s": 1250.4},
                         "network": "conv_small", "status": "trained", "run_dir": "r/ldm-n38"}]}
     md = rp.table_markdown(result)
-    assert "12,345 env steps per row" in md and "cases-v2-walk-n4-0123456789" in md and result["command"] in md
+    assert "12,345 env steps per row" in md and "cases-v3-walk-n4-0123456789" in md and result["command"] in md
     assert md.startswith("### Table IV: local-map resolution, LDM")
     assert "- Ours: TD3+BC (bc_alpha 2.5); trained on `configs/worlds/env1.yaml`" in md
     assert _ours_line(md, "38")[2:] == ["5.6", "4", "1", "2", "3", "-21.0", "1.3", "-3.0", "-0.3", "-8.9",
@@ -278,7 +278,7 @@ def test_two_rows_end_to_end_then_rerun_reuses_them(tmp_path):
         cfg = protocol_config(str(run), str(WALK), None, tuple(row["overrides"]))
         report, _ = evaluate(str(run), cfg, trials=4, max_steps=60)
         assert row["report"] == report
-        assert report["case_list_version"] in md and report["case_list_version"].startswith("cases-v2-walk-n4-")
+        assert report["case_list_version"] in md and report["case_list_version"].startswith("cases-v3-walk-n4-")
         assert _ours_line(md, label)[2:13] == rp.ours_cells(report)
         assert _ours_line(md, label)[4] == str(report["goal"]) and _ours_line(md, label)[6] == str(report["lost"])
         assert re.search(rf"\| {label} \| paper \| {rp.PAPER_TABLE3[kind].duration_s} \| 500 \|", md)

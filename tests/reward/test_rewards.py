@@ -107,6 +107,10 @@ def test_reward_terms_walk():
     assert t["total"] == pytest.approx(1.0 - 0.7 + PI / 6 - 2.0, abs=1e-5)
     t = _terms("stand", robot_pose=jnp.array([0.0, 0.0, PI]), collided=jnp.array(True))
     assert t["heading"] == -1.0 and t["episode_end"] == -10.0
+    # one penalty per event (the paper's Table III): a loss alone -10, a collision and a loss in one step -20
+    assert _terms("walk", lost=jnp.array(True))["episode_end"] == -10.0
+    both = _terms("walk", collided=jnp.array(True), lost=jnp.array(True))
+    assert both["episode_end"] == -20.0 and both["total"] == pytest.approx(both["relative_position"] - 20.0 + both["trans_acc"] + both["rot_acc"] + both["heading"], abs=1e-5)
 
 
 def test_reward_terms_sit_heading():

@@ -215,7 +215,7 @@ class Learner:
             eval_params,
             self.actor.apply,
             actor_params,
-            jnp.arange(n_trials, dtype=jnp.int32),
+            ev.training_case_ids(self.cfg, n_trials),
             ev.episode_step_limit(eval_env, self.cfg),
         )
 
