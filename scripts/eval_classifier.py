@@ -13,7 +13,7 @@ import json
 
 import numpy as np
 
-from attend_jax.classify import dataset as cd
+from attend_jax.classify import report as cr
 
 
 def _table(name: str, rep: dict, paper: dict | None) -> str:
@@ -37,11 +37,11 @@ def main() -> None:
     ap.add_argument("--calibrate", action="store_true")
     args = ap.parse_args()
     if args.calibrate:
-        knobs, acc, scored = cd.calibrate()
-        best = {k: getattr(knobs, k) for k in cd.CALIBRATION_GRID}
+        knobs, acc, scored = cr.calibrate()
+        best = {k: getattr(knobs, k) for k in cr.CALIBRATION_GRID}
         print(json.dumps({"best": best, "accuracy": acc, "score_pp": min(s for _, s in scored)}, indent=1))
         return
-    rep = cd.evaluate(fit=args.fit)
+    rep = cr.evaluate(fit=args.fit)
     if args.json:
         print(json.dumps(rep, indent=1, default=float))
         return

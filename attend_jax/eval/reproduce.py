@@ -435,9 +435,9 @@ def reproduce_table(table: str, budget_env_steps: int, trials: int = 500, out: s
 def reproduce_table1(out: str | Path = "runs/reproduce", command: str = "", seed: int = 0) -> dict[str, Any]:
     """Evaluate the classifier (:func:`attend_jax.classify.dataset.evaluate`, dataset seed ``seed``) and
     write ``<out>/table1.json`` (its report plus the paper's table) and ``<out>/table1.md``."""
-    from attend_jax.classify import dataset as classify_data
+    from attend_jax.classify import report as classify_report
 
-    rep = classify_data.evaluate(seed=seed)
+    rep = classify_report.evaluate(seed=seed)
     result = {"table": "table1", "command": command, "paper_source": PAPER_REF_T1,
               "paper_table1": {s: {"n_data": n, "n_correct": c, "accuracy": a} for s, (n, c, a) in PAPER_TABLE1.items()},
               "report": rep}

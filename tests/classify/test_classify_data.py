@@ -1,4 +1,4 @@
-"""Dataset generator: exact counts, calibrated Table I accuracies, metrics against hand-counted cases."""
+"""Dataset generator: exact counts, calibrated Table I accuracies, evidence and continuity of the episodes."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import pytest
 
 from attend_jax.classify import cascade_np as classify_np
 from attend_jax.classify import dataset as cd
+from attend_jax.classify.report import cascade_accuracy
 
 
 @pytest.fixture(scope="module")
@@ -20,7 +21,7 @@ def test_exact_counts(ds):
 
 
 def test_calibrated_table_one(ds):
-    acc = cd.cascade_accuracy(ds)
+    acc = cascade_accuracy(ds)
     for k, v in cd.PAPER_ACCURACY.items():
         assert abs(acc[k] - v) <= 3.0, (k, acc[k], v)
 
@@ -36,15 +37,3 @@ def test_sequences_are_continuous():
     seq = cd.make_sequences(0)
     step = np.linalg.norm(np.diff(seq.pos[:, :, 0], axis=1), axis=-1)[seq.mask[:, 1:]]
     assert step.max() < 0.25  # <= 1.5 m/s * 0.1 s plus sway: no teleports inside an episode
-
-
-def test_metrics_hand_counted():
-    label = np.array([[0, 0, 0, 1, 1, 1, 1, 1, 1, 1]])
-    pred = np.array([[0, 0, 0, 0, 1, 3, 1, 1, 1, 1]])
-    mask = np.ones_like(label, bool)
-    r = cd.classification_report(pred, label, mask, dt=0.1)
-    assert r["switch_latency_s"] == pytest.approx(0.1)  # change at 3, first STANDING at 4
-    # switches: 3->4 (0->1, explained), 4->5 (1->3 spurious), 5->6 (3->1 spurious): 2 per 1 s = 120/min
-    assert r["flicker_per_min"] == pytest.approx(120.0)
-    assert r["settle_latency_s"] == pytest.approx(0.3)  # run of 5 frames of STANDING starts at frame 6
-    assert r["confusion"][1][3] == 1 and r["accuracy"]["walking"] == 100.0
