@@ -1,4 +1,5 @@
-"""Smoke test of attend_jax.viz.figures on a tiny real-config scene (90 beams, 16 x 16 maps, 5 people slots).
+"""Smoke test of attend_jax.viz.scene and attend_jax.viz.figures on a tiny real-config scene (90 beams,
+16 x 16 maps, 5 people slots).
 
 The reset is replaced by ``blank_state`` (a reset compiles for ~17 s); ``place`` sets every field the
 figures read.  Besides "a PNG was written", the maps are checked against the scene's hand-computed robot
@@ -13,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from attend_jax.viz.figures import FIG5_SCENE, build_scene, make_figures, observe, reward_fields
+from attend_jax.viz.figures import make_figures, reward_fields
+from attend_jax.viz.scene import FIG5_SCENE, build_scene, observe
 
 TINY = ("lidar.n_beams=90", "obs.resolution=16", "env.max_people=5", "env.crowd_max=4")
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
