@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from attend_jax.sim.world import World, parse_world
+from attend_jax.sim.world import World
+from attend_jax.sim.world_checks import parse_world
 
 #: 12 m x 8 m room, one interior wall, two pillars; free space around (5, 3.5) for turning circles
 ROOM = {

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-from attend_jax.sim.world import WorldError, WorldSizes, load_world, parse_world, to_arrays
+from attend_jax.sim.world import WorldError, WorldSizes, load_world, to_arrays
+from attend_jax.sim.world_checks import parse_world
 
 ENV1 = "configs/worlds/env1.yaml"
 ENV2 = "configs/worlds/env2.yaml"
