@@ -17,20 +17,18 @@ cell size ``obs.window_m / obs.resolution``) are computed where used, never writ
 from __future__ import annotations
 
 import dataclasses
-import math
-import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, get_args, get_origin
+from typing import Any, Literal
 
 import yaml
 
 from attend_jax.agents.ddpg.config import TrainConfig
+from attend_jax.config_schema import Annotated, ConfigError, Ge, Gt, Interval, build
+from attend_jax.control.config import DWAConfig
 
-
-class ConfigError(ValueError):
-    """A config file or override is malformed.  The message is one line and names the key."""
+__all__ = ["Config", "ConfigError", "DWAConfig", "TrainConfig", "config_to_dict", "load_config", "save_config"]
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -44,16 +42,16 @@ class EnvConfig:
     user_state: Literal["walk", "stand", "sit", "talk", "combined"] = "walk"  # target scenario + reward set
     world: str = "configs/worlds/env1.yaml"  # training world file (relative to the repo root or absolute)
     test_world: str = "configs/worlds/env2.yaml"  # held-out world for evaluation
-    dt: float = 0.1  # s, control period; one env step
-    time_limit_s: float = 0.0  # s, truncation; 0 = the default: 90 s for walk, stand, sit and talk, 180 s combined
-    lost_after_s: float = 1.0  # s the target may stay unobserved before the episode ends as "lost"
+    dt: Annotated[float, Gt(0.0)] = 0.1  # s, control period; one env step
+    time_limit_s: Annotated[float, Ge(0.0)] = 0.0  # s, truncation; 0 = the default: 90 s for walk, stand, sit and talk, 180 s combined
+    lost_after_s: Annotated[float, Gt(0.0)] = 1.0  # s the target may stay unobserved before the episode ends as "lost"
     # m, side of the robot-centred square (aligned with the robot) that part of the target's disc must lie in
     # to count as observed (SPEC "Episode ends": the local-map window, 2.5 m).  An episode rule, kept apart
     # from obs.window_m (what the policy sees), so that a policy with a wider map is held to the same lost rule
     lost_window_m: float = 2.5
-    max_people: int = 12  # static: people slots including the target (slot 0) - padded and masked
-    crowd_min: int = 4  # fewest other people spawned per episode
-    crowd_max: int = 11  # most other people spawned per episode (<= max_people - 1)
+    max_people: Annotated[int, Ge(1)] = 12  # static: people slots including the target (slot 0) - padded and masked
+    crowd_min: Annotated[int, Ge(0)] = 4  # fewest other people spawned per episode
+    crowd_max: Annotated[int, Ge(0)] = 11  # most other people spawned per episode (<= max_people - 1)
     obstacle_jitter_m: float = 0.05  # m, uniform jitter of static disc and chair positions at reset
     designated_route: bool = False  # walk/stand: the target takes the world's designated route (evaluation)
     robot_start_behind_m: float = 1.0  # m, robot starts this far behind the target along its heading
@@ -70,30 +68,30 @@ class SimConfig:
 
 @dataclass(frozen=True)
 class RobotConfig:
-    radius: float = 0.30  # m, collision disc
-    v_max: float = 1.2  # m/s, |v| limit; v = a0 * v_max
-    w_max: float = 1.5707963267948966  # rad/s, |omega| limit (pi/2); omega = a1 * w_max
+    radius: Annotated[float, Gt(0.0)] = 0.30  # m, collision disc
+    v_max: Annotated[float, Gt(0.0)] = 1.2  # m/s, |v| limit; v = a0 * v_max
+    w_max: Annotated[float, Gt(0.0)] = 1.5707963267948966  # rad/s, |omega| limit (pi/2); omega = a1 * w_max
     # m/s^2 and rad/s^2: the robot's velocity controller limits the change of the commanded (v, omega) per
     # period to acc * dt, as the numpy runtime's safety layer does on the real robot.  0 = no limit (SPEC: the
     # command is executed as given).  Limits let a policy output a goal velocity that the robot approaches,
     # like the DWA teacher's candidates (1.5 m/s^2, 3 rad/s^2)
-    acc_v_max: float = 0.0
-    acc_w_max: float = 0.0
+    acc_v_max: Annotated[float, Ge(0.0)] = 0.0
+    acc_w_max: Annotated[float, Ge(0.0)] = 0.0
 
 
 @dataclass(frozen=True)
 class LidarConfig:
-    n_beams: int = 720  # static: beams over 360 deg (0.5 deg); beam k at yaw + 2*pi*k/n_beams
-    min_range: float = 0.05  # m, ranges are clipped to [min_range, max_range]
-    max_range: float = 20.0  # m
-    noise_std: float = 0.01  # m, Gaussian range noise (used when noise is true)
+    n_beams: Annotated[int, Ge(8)] = 720  # static: beams over 360 deg (0.5 deg); beam k at yaw + 2*pi*k/n_beams
+    min_range: Annotated[float, Ge(0.0)] = 0.05  # m, ranges are clipped to [min_range, max_range]
+    max_range: Annotated[float, Gt(0.0)] = 20.0  # m
+    noise_std: Annotated[float, Ge(0.0)] = 0.01  # m, Gaussian range noise (used when noise is true)
     noise: bool = True  # add range noise
 
 
 @dataclass(frozen=True)
 class PeopleConfig:
-    radius: float = 0.25  # m, person disc
-    tau: float = 0.5  # s, relaxation time of the driving term
+    radius: Annotated[float, Gt(0.0)] = 0.25  # m, person disc
+    tau: Annotated[float, Gt(0.0)] = 0.5  # s, relaxation time of the driving term
     v0: float = 2.1  # m^2/s^2, person-person repulsive potential strength V0
     sigma: float = 0.3  # m, person-person potential range
     u0: float = 10.0  # m^2/s^2, obstacle potential strength U0
@@ -129,10 +127,9 @@ class PeopleConfig:
     waypoint_tol_m: float = 0.4  # m, a waypoint counts as reached within this distance
     # m/s, fastest a walking person (the target included) may move AGAINST its desired direction; the excess
     # backward component of the social-force velocity is removed, so a person who meets a walker head on
-    # stops and sidesteps instead of walking backwards.  null (the default) = no cap: the SPEC's plain
-    # Helbing-Molnar model, in which walkers coming through a gap push the target back at up to 1.5 m/s
-    # (median 0.7 m/s, in 24 % of the DWA teacher's walking cases; docs/RESULTS.md, "Session 7").  Static: a
-    # cap adds the clamp to the compiled step, and without one the step is the uncapped program unchanged
+    # stops and sidesteps instead of walking backwards.  null (the default) = no cap: the plain Helbing-Molnar
+    # model, in which walkers coming through a gap push others back at up to 1.5 m/s.  Static: a cap adds the
+    # clamp to the compiled step, and without one the step is the uncapped program unchanged
     backward_max_mps: float | None = None
     # m/s, the same cap for the target alone (the lower of the two applies to it).  Default 0: the social force
     # never moves the user backwards along its own heading (a crowded person stops or steps aside; it is not
@@ -167,10 +164,10 @@ class ScenarioConfig:
 @dataclass(frozen=True)
 class PerceptionConfig:
     enabled: bool = True  # False = the detector reports ground truth
-    pos_std: float = 0.05  # m
-    vel_alpha: float = 0.5  # exponential smoothing factor of the finite-difference velocity (1 = raw)
-    height_std: float = 0.04  # m
-    yaw_std_deg: float = 15.0  # deg, body-orientation noise
+    pos_std: Annotated[float, Ge(0.0)] = 0.05  # m
+    vel_alpha: Annotated[float, Interval(gt=0.0, le=1.0)] = 0.5  # exponential smoothing factor of the finite-difference velocity (1 = raw)
+    height_std: Annotated[float, Ge(0.0)] = 0.04  # m
+    yaw_std_deg: Annotated[float, Ge(0.0)] = 15.0  # deg, body-orientation noise
     # static: how the tracker estimates velocity.  "ema" (the SPEC's): exponential smoothing (vel_alpha) of
     # the finite differences of the reported positions.  "kalman": a constant-velocity Kalman filter per
     # person and axis (white-noise acceleration accel_std, measurement noise pos_std), as a people tracker
@@ -183,12 +180,14 @@ class PerceptionConfig:
 @dataclass(frozen=True)
 class ObsConfig:
     kind: Literal["ldm", "lm", "lid", "oi"] = "ldm"  # state representation (paper Sec. V-A)
-    resolution: int = 50  # static: N cells per side of the local map
-    window_m: float = 2.5  # m, side of the robot-centred square window
-    t_pred_s: float = 1.0  # s, persons' predicted regions are swept over this horizon
-    k_others: int = 5  # static: nearest other persons in the LID vector
-    oi_width: int = 360  # static: azimuth columns of the panoramic image
-    oi_height: int = 32  # static: rows of the panoramic image
+    # static: N cells per side of the local map.  20 .. 200: at 2.5 m a cell is then at most 12.5 cm, half a
+    # person's radius, so a person disc covers cells across its width (docs/MODEL.md: N in 25, 38, 50, 75, 100)
+    resolution: Annotated[int, Interval(ge=20, le=200)] = 50
+    window_m: Annotated[float, Gt(0.0)] = 2.5  # m, side of the robot-centred square window
+    t_pred_s: Annotated[float, Ge(0.0)] = 1.0  # s, persons' predicted regions are swept over this horizon
+    k_others: Annotated[int, Ge(0)] = 5  # static: nearest other persons in the LID vector
+    oi_width: Annotated[int, Ge(8)] = 360  # static: azimuth columns of the panoramic image
+    oi_height: Annotated[int, Ge(4)] = 32  # static: rows of the panoramic image
     oi_camera_height_m: float = 1.0  # m, virtual camera height for OI
     oi_vfov_deg: float = 60.0  # deg, vertical field of view of the OI camera
     # static: LDM / LM get a 4th channel, the robot's own motion: the path that its front point (robot.radius
@@ -231,74 +230,15 @@ class RewardConfig:
 
 @dataclass(frozen=True)
 class EvalConfig:
-    trials: int = 500  # cases of the evaluation protocol (case i = seed i), kept for reporting only
-    every_steps: int = 200_000  # env steps between evaluations during training
-    train_trials: int = 64  # cases evaluated during training (and by DAgger's best-iteration selection)
+    trials: Annotated[int, Ge(1)] = 500  # cases of the evaluation protocol (case i = seed i), kept for reporting only
+    every_steps: Annotated[int, Ge(0)] = 200_000  # env steps between evaluations during training
+    train_trials: Annotated[int, Ge(0)] = 64  # cases evaluated during training (and by DAgger's best-iteration selection)
     # first seed of the in-training evaluation cases, on the test world's designated route like the protocol:
     # seeds first_case .. first_case + train_trials - 1.  At least 10,000, so that training curves, checkpoint
     # selection and tuning never see the protocol's cases 0-499 (a config error otherwise)
-    first_case: int = 10_000
+    first_case: Annotated[int, Ge(10_000)] = 10_000
 
 
-@dataclass(frozen=True)
-class DWAConfig:
-    """Knobs of the DWA attendant (:mod:`attend_jax.control.dwa`), the non-learned teacher behind ``train.expert =
-    dwa | dwa_goal``, ``scripts/evaluate.py --policy dwa`` and ``scripts/train_dagger.py``.  A controller's
-    settings, not the env's: they do not enter the evaluation case list.  The defaults were chosen from a
-    handful of variants on 200 env2 cases (random routes; acc_w 1.5, horizon 20, w_pos 3, a 0.8 m side offset
-    and a 0.6 s lead were each no better), then the prediction switches on the protocol's first 200 cases
-    (docs/RESULTS.md, "Session 3"), and the walking spot again in sessions 5 and 6 (see ``walk_behind_m``; the
-    session-3/4 teacher is ``walk_behind_m = 0.2, walk_side_m = 0.85``, the session-5 one ``0.6, 0.4``).  ``plan_aware = false,
-    model_predict = false`` is the session-2 teacher (everybody at constant velocity)."""
-
-    n_v: int = 7  # static: goal forward speeds, v_min .. v_max
-    n_w: int = 9  # static: goal turn rates, -w_max .. w_max
-    # static: periods a candidate is held (x env.dt).  20 (2 s) makes a better baseline (429 / 9 / 54 on the 500
-    # walking cases, against 385 / 23 / 88; chosen on the training world's route) but a worse teacher: its
-    # DAgger student reached 263 goals against 362 (docs/RESULTS.md, "Session 6"), so the default stays 12
-    horizon_steps: int = 12
-    acc_v: float = 1.5  # m/s^2, acceleration with which a candidate approaches its goal speed
-    acc_w: float = 3.0  # rad/s^2, the same for the turn rate
-    v_min: float = -0.3  # m/s, slowest (backwards) command allowed
-    w_pos: float = 1.0  # 1/m^2, position cost weight
-    w_heading: float = 0.3  # 1/rad, heading cost weight
-    w_clear: float = 40.0  # 1/m^2, clearance barrier weight
-    margin_m: float = 0.25  # m, disc clearance below which the barrier acts (others, walls, discs)
-    target_margin_m: float = 0.25  # m, the same for the target
-    w_collide: float = 1000.0  # cost of a predicted overlap (per step, time-discounted)
-    w_visible: float = 20.0  # cost per step of the target outside the window
-    w_acc: float = 0.3  # weight of the reward's acceleration terms (1)-(2)
-    # m, the walking spot lies this far behind the target, and walk_side_m to its side (the prior's lobe is at
-    # (0.2, 0.7)).  Session 5 chose (0.6, 0.4) from five spots on 200 cases of the TRAINING world's designated
-    # route (the session-3/4 spot (0.2, 0.85) was the worst of them): 381 / 24 / 91 goal / collision / lost
-    # on the 500 test cases.  Session 6 moved it straight behind, (0.9, 0): the teacher scores the same there
-    # (385 / 23 / 88), but its DAgger students reach 362 and 353 goals (two seeds) against 239 and 278, and
-    # on the training world's route 95 against 65 of 200 (docs/RESULTS.md, "Session 6").  A student sees one
-    # frame of the people and not the crowd model the teacher predicts with, and from straight behind it
-    # has room when the user is pushed back or turns.  The session-5 teacher: walk_behind_m=0.6,
-    # walk_side_m=0.4; the session-3/4 one: 0.2, 0.85.  The paper's companion position (beside the user) is
-    # the reward's prior, which the robot now meets less often (in the lobes 7 % of the time against 23 %)
-    walk_behind_m: float = 0.9
-    walk_side_m: float = 0.0  # m
-    lead_s: float = 0.3  # s, the walking spot leads the target by this much of its velocity
-    moving_mps: float = 0.3  # m/s, above this target speed its frame follows its velocity, else its body yaw
-    # static: predict the target along its plan (the next waypoints, up to its next dwell, at
-    # max(speed, desired speed)) instead of at constant velocity.  Privileged like the rest: the plan is the
-    # scenario's.  Constant velocity misses every turn at a waypoint, and a turn towards the robot's side
-    # walks the target into the robot (most of the constant-velocity teacher's target collisions)
-    plan_aware: bool = True
-    # static: predict the people by rolling the simulator's own crowd model forward (the social force and
-    # the target's scenario machine, attend_jax.sim.step.people_step, with the robot driving on at its current
-    # command) instead of the plan / constant-velocity guesses above.  The most privileged teacher: it sees
-    # a walker's push on the target coming
-    model_predict: bool = True
-    lead_steps: int = 3  # static: periods, lead_s for model_predict
-    # static (with plan_aware): where the side spot is blocked by a wall or a static disc (a robot disc
-    # there would keep less than spot_clear_m), take the other side, else fall in behind_m behind the target
-    # (walking / standing), as an attendant does in a narrow passage
-    fall_behind: bool = True
-    spot_clear_m: float = 0.1  # m
-    behind_m: float = 0.9  # m, the spot behind the target in a narrow passage
 
 
 @dataclass(frozen=True)
@@ -320,81 +260,6 @@ class Config:
 # ----------------------------------------------------------------------------------------------------------
 # Loading and validation.
 # ----------------------------------------------------------------------------------------------------------
-
-
-def _convert(value: Any, tp: Any, where: str) -> Any:
-    origin = get_origin(tp)
-    if origin is Literal:
-        allowed = get_args(tp)
-        if value not in allowed:
-            raise ConfigError(f"{where}: {value!r} is not one of {', '.join(map(repr, allowed))}")
-        return value
-    if origin in (typing.Union, types.UnionType):
-        errors = []
-        for arg in get_args(tp):
-            if arg is type(None):
-                if value is None:
-                    return None
-                continue
-            try:
-                return _convert(value, arg, where)
-            except ConfigError as e:
-                errors.append(str(e))
-        raise ConfigError(errors[0] if errors else f"{where}: cannot be {value!r}")
-    if origin is tuple:
-        if not isinstance(value, list | tuple):
-            raise ConfigError(f"{where}: expected a list, got {type(value).__name__} {value!r}")
-        args = get_args(tp)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
-        if len(args) != len(value):
-            raise ConfigError(f"{where}: expected {len(args)} items, got {len(value)}")
-        return tuple(_convert(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(args, value, strict=True)))
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where}: expected true/false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            hint = " (write floats with a decimal point, e.g. 3.0e-4)" if isinstance(value, str) else ""
-            raise ConfigError(f"{where}: expected a number, got {value!r}{hint}")
-        if not math.isfinite(float(value)):
-            raise ConfigError(f"{where}: must be finite, got {value!r}")
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
-        return value
-    if dataclasses.is_dataclass(tp):
-        return _build(tp, value, where)
-    raise ConfigError(f"{where}: unsupported field type {tp!r}")  # pragma: no cover - programming error
-
-
-def _build(cls: Any, data: Any, where: str) -> Any:
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    for key in data:
-        if key not in names:
-            prefix = f"{where}." if where and not where.endswith(":") else where
-            raise ConfigError(f"{prefix}{key}: unknown key (known: {', '.join(sorted(names))})")
-    kwargs = {}
-    for f in dataclasses.fields(cls):
-        if f.name in data:
-            sub = f"{where}.{f.name}" if where and not where.endswith(":") else f"{where}{f.name}"
-            kwargs[f.name] = _convert(data[f.name], hints[f.name], sub)
-    obj = cls(**kwargs)
-    check = getattr(obj, "validate", None)
-    if check is not None:
-        check(where)
-    return obj
 
 
 def _deep_merge(base: dict, over: dict) -> dict:
@@ -465,7 +330,7 @@ def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] 
                 node[part] = nxt
             node = nxt
         node[parts[-1]] = value
-    return _build(Config, data, f"{label}:")
+    return build(Config, data, f"{label}:")
 
 
 def config_to_dict(cfg: Any) -> dict:

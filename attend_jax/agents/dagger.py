@@ -149,7 +149,6 @@ def train_dagger(cfg: Any, out_dir: str | Path, settings: DaggerSettings = Dagge
                                                     jax.random.split(key, settings.updates_per_iter))
         return actor_p, opt_state, jnp.mean(losses)
 
-    trials = cfg.eval.train_trials
     eval_fn = jax.jit(lambda p: ev.rollout_cases(eval_env, eval_params, actor.apply, p,
                                                  ev.training_case_ids(cfg),
                                                  ev.episode_step_limit(eval_env, cfg)))

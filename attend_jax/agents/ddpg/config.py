@@ -12,18 +12,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from attend_jax.config_schema import Annotated, Ge, Gt, Interval
+
 
 @dataclass(frozen=True)
 class TrainConfig:
     seed: int = 0  # root PRNG seed
-    n_envs: int = 1024  # static: vmapped training environments
+    n_envs: Annotated[int, Ge(1)] = 1024  # static: vmapped training environments
     total_env_steps: int = 2_000_000  # env steps (summed over envs) before training stops
-    batch_size: int = 256  # static: transitions per gradient update (paper: 32)
-    gamma: float = 0.99  # discount
-    tau: float = 0.005  # Polyak rate of the target networks (paper: 0.001)
-    actor_lr: float = 1.0e-4  # Adam learning rate of the actor (paper Table II)
-    critic_lr: float = 1.0e-3  # Adam learning rate of the critic (paper Table II)
-    grad_clip: float = 10.0  # global-norm gradient clipping; 0 disables
+    batch_size: Annotated[int, Ge(1)] = 256  # static: transitions per gradient update (paper: 32)
+    gamma: Annotated[float, Interval(ge=0.0, lt=1.0)] = 0.99  # discount
+    tau: Annotated[float, Interval(gt=0.0, le=1.0)] = 0.005  # Polyak rate of the target networks (paper: 0.001)
+    actor_lr: Annotated[float, Gt(0.0)] = 1.0e-4  # Adam learning rate of the actor (paper Table II)
+    critic_lr: Annotated[float, Gt(0.0)] = 1.0e-3  # Adam learning rate of the critic (paper Table II)
+    grad_clip: Annotated[float, Ge(0.0)] = 10.0  # global-norm gradient clipping; 0 disables
     buffer_bytes: int = 2_000_000_000  # static: replay buffer budget in bytes (sets its capacity)
     learning_starts: int = 20_000  # transitions collected before the first update
     expert_steps: int = 0  # env steps (all envs) driven by the env's expert_action + OU noise (0 = off)
@@ -35,14 +37,14 @@ class TrainConfig:
     # exported policy directory (policy.npz + policy.json of the same network and observation, e.g. a DAgger
     # student from scripts/train_dagger.py) whose weights initialise the actor and its target ("" = random)
     init_actor: str = ""
-    steps_per_chunk: int = 16  # env steps per env between host syncs (one jitted chunk)
-    updates_per_step: float = 0.25  # update-to-data ratio: gradient updates per vmapped env step
-    ou_theta: float = 0.15  # 1/step, Ornstein-Uhlenbeck mean reversion
-    ou_sigma: float = 0.3  # OU noise scale in action units ([-1, 1])
+    steps_per_chunk: Annotated[int, Ge(1)] = 16  # env steps per env between host syncs (one jitted chunk)
+    updates_per_step: Annotated[float, Ge(0.0)] = 0.25  # update-to-data ratio: gradient updates per vmapped env step
+    ou_theta: Annotated[float, Ge(0.0)] = 0.15  # 1/step, Ornstein-Uhlenbeck mean reversion
+    ou_sigma: Annotated[float, Ge(0.0)] = 0.3  # OU noise scale in action units ([-1, 1])
     twin_critics: bool = False  # TD3: clipped double-Q
     target_noise: float = 0.0  # TD3: target policy smoothing std (0 = off)
     target_noise_clip: float = 0.5  # TD3: clip of the smoothing noise
-    policy_delay: int = 1  # TD3: critic updates per actor update (1 = DDPG)
+    policy_delay: Annotated[int, Ge(1)] = 1  # TD3: critic updates per actor update (1 = DDPG)
     preact_l2: float = 0.0  # actor-loss weight of mean(atanh(a)^2), against tanh saturation (0 = off)
     bc_alpha: float = 0.0  # TD3+BC actor loss: -alpha Q/mean|Q| + |a - a_label|^2 (0 = plain DDPG); the label
     # is the replayed action, or the expert's with expert_labels
