@@ -19,7 +19,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from attend_jax.cli import add_protocol_args, run_cli  # noqa: E402
+from attend_jax.cli.common import add_protocol_args, run_cli  # noqa: E402
 
 
 def _row(name: str, g: dict) -> str:

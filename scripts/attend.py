@@ -1,50 +1,9 @@
 """Fig. 16 end to end: the simulator with the numpy robot runtime (classifier + per-state policies) in the loop.
 
-    python scripts/attend.py --policies DIR --world configs/worlds/env2.yaml --scenario combined [--gif out.gif] [--seeds N] [--gif-seed K]
-
-DIR holds one exported policy per state (DIR/walk, DIR/stand, DIR/sit, DIR/talk; see attend_jax.runtime).
-Prints a JSON summary: success over the seeds, time in each state's preferred zone, behaviour-switch delays.
+Thin wrapper of :func:`attend_jax.cli.run.main` (installed as ``attend-run``); ``--help`` lists the flags.
 """
 
-from __future__ import annotations
-
-import argparse
-import json
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from attend_jax.cli import run_cli  # noqa: E402
-
-
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--policies", required=True)
-    ap.add_argument("--world", default="configs/worlds/env2.yaml")
-    ap.add_argument("--scenario", default="combined", choices=["walk", "stand", "sit", "talk", "combined"])
-    ap.add_argument("--config", default="configs/base.yaml")
-    ap.add_argument("--set", action="append", default=[], metavar="section.key=value")
-    ap.add_argument("--gif", default=None)
-    ap.add_argument("--gif-seed", type=int, default=0, help="the seed whose episode the GIF shows (default 0)")
-    ap.add_argument("--seeds", type=int, default=1)
-    ap.add_argument("--max-steps", type=int, default=None)
-    args = ap.parse_args()
-
-    def go() -> None:
-        from attend_jax.config import ConfigError, load_config
-        from attend_jax.viz.attend_demo import run_attend
-
-        if not Path(args.policies).is_dir():
-            raise FileNotFoundError(f"{args.policies}: policies directory not found")
-        if not 0 <= args.gif_seed < args.seeds:
-            raise ConfigError(f"--gif-seed {args.gif_seed}: must be one of the seeds run, 0..{args.seeds - 1}")
-        cfg = load_config(args.config, [f"env.user_state={args.scenario}", *args.set])
-        print(json.dumps(run_attend(cfg, args.policies, world=args.world, seeds=args.seeds, gif=args.gif,
-                                    max_steps=args.max_steps, gif_seed=args.gif_seed)))
-
-    run_cli(go)
-
+from attend_jax.cli.run import main
 
 if __name__ == "__main__":
     main()

@@ -19,8 +19,6 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -35,6 +33,9 @@ def main() -> None:
     import jax
     import jax.numpy as jnp
     import numpy as np
+
+    # the tests' numpy oracles (tests/reference.py) are the benchmark's baseline, from a source checkout
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     from reference import integrate_people_np, raycast_np, social_force_np, unicycle_np
 
     from attend_jax.config import load_config

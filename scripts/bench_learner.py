@@ -26,11 +26,12 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
+# the tests' stub env (tests/stub_env.py) is a benchmark baseline from a source checkout, not part of the package
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from stub_env import make_stub_factory  # noqa: E402
 
 from attend_jax.agents.ddpg import losses, replay  # noqa: E402

@@ -10,12 +10,8 @@ fig7_distance_maps.png, fig14_rewards.png, oi_panorama.png and lid_vector.png.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from attend_jax.cli import run_cli  # noqa: E402
+from attend_jax.cli.common import run_cli  # noqa: E402
 
 
 def main() -> None:

@@ -9,12 +9,8 @@ policy (policy.npz + policy.json from scripts/train.py).
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from attend_jax.cli import run_cli  # noqa: E402
+from attend_jax.cli.common import run_cli  # noqa: E402
 
 
 def main() -> None:

@@ -1,46 +1,11 @@
 """Train seeds x a hyperparameter grid in one vmapped program and write a results table.
 
-    python scripts/sweep.py --config configs/walk.yaml --seeds 4 \
-        --grid train.actor_lr=1.0e-4,3.0e-4 --grid train.tau=0.001,0.005 --out runs/sweep_walk
-
-Grid keys must be traced: the ``train`` floats of ``losses.HParams`` (gamma, tau, actor_lr, critic_lr,
-grad_clip, ou_theta, ou_sigma, target_noise, target_noise_clip) or float fields of other sections (env
-params).  Writes ``results.csv``, ``results.json`` and ``results.md`` into ``--out`` and prints the table.
+Thin wrapper of :func:`attend_jax.cli.sweep.main` (installed as ``attend-sweep``); ``--help`` lists the flags.
 """
 
-from __future__ import annotations
-
-import argparse
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from attend_jax.agents.ddpg.sweep import format_table, parse_grid, sweep  # noqa: E402
-from attend_jax.agents.ddpg.train import TrainError  # noqa: E402
-from attend_jax.config import ConfigError, load_config  # noqa: E402
-
-
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--config", default=None, help="YAML config (default: built-in defaults)")
-    ap.add_argument("--seeds", type=int, default=1, help="seeds per grid point (train.seed, +1, ...)")
-    ap.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2", help="repeatable")
-    ap.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="config override, repeatable"
-    )
-    ap.add_argument("--out", required=True, help="output directory")
-    ap.add_argument("--no-progress", action="store_true")
-    a = ap.parse_args()
-    try:
-        cfg = load_config(a.config, a.set)
-        rows = sweep(cfg, a.seeds, parse_grid(a.grid), a.out, progress=not a.no_progress)
-    except (TrainError, ConfigError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(format_table(rows), end="")
-    return 0
-
+from attend_jax.cli.sweep import main
 
 if __name__ == "__main__":
     sys.exit(main())

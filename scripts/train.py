@@ -1,46 +1,9 @@
 """Train one user state's DDPG policy.
 
-    python scripts/train.py --config configs/talk.yaml [--out DIR] [--set section.key=value ...] [--resume]
-
-Writes into DIR (default runs/<config name>): config.yaml, log.jsonl, tb/ (TensorBoard), checkpoints/ (orbax,
-the whole training state), and at the end policy.npz + policy.json (the actor for the numpy runtime).
-Bad input (unknown config key, wrong type, missing world file, --resume without a checkpoint) prints one
-line and exits with status 2.
+Thin wrapper of :func:`attend_jax.cli.train.main` (installed as ``attend-train``); ``--help`` lists the flags.
 """
 
-from __future__ import annotations
-
-import argparse
-import json
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from attend_jax.cli import run_cli  # noqa: E402
-
-
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", required=True, help="YAML config, e.g. configs/walk.yaml")
-    ap.add_argument("--out", default=None, help="output directory (default runs/<config stem>)")
-    ap.add_argument("--set", action="append", default=[], metavar="section.key=value",
-                    help="override a config value (repeatable)")
-    ap.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar (log lines only)")
-    args = ap.parse_args()
-
-    def go() -> None:
-        from attend_jax.agents.ddpg.train import train
-        from attend_jax.config import load_config
-
-        cfg = load_config(args.config, args.set)
-        out = args.out or str(Path("runs") / Path(args.config).stem)
-        summary = train(cfg, out, resume=args.resume, progress=not args.no_progress)
-        print(json.dumps(summary, default=str))
-
-    run_cli(go)
-
+from attend_jax.cli.train import main
 
 if __name__ == "__main__":
     main()
