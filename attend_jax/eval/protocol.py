@@ -300,7 +300,10 @@ def training_dynamics_differences(policy: str, cfg: Config) -> list[str]:
     path = Path(policy) / "config.yaml"
     if policy in BASELINES or not path.is_file():
         return []
-    trained, now = asdict(load_config(path)), asdict(cfg)
+    try:
+        trained, now = asdict(load_config(path)), asdict(cfg)
+    except ConfigError as e:  # a config written by another version of the code: say so, do not stop
+        return [f"(its config.yaml does not load here: {e})"]
     out = []
     for sec in EPISODE_SECTIONS:
         for key, val in trained[sec].items():

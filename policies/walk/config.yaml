@@ -142,7 +142,6 @@ eval:
   trials: 500
   every_steps: 200000
   train_trials: 64
-  protocol_route: true
 dwa:
   n_v: 7
   n_w: 9
