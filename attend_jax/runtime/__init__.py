@@ -3,7 +3,8 @@
 ``AttendantRuntime.load(DIR)`` reads ``DIR/<walk|stand|sit|talk>/policy.{json,npz}``;
 ``runtime.step(ranges, tracks, target_id, t) -> (command, user_state, info)``.  See
 :mod:`attend_jax.runtime.runtime` for the I/O contract, :mod:`attend_jax.runtime.policy` for the actor and
-:mod:`attend_jax.runtime.safety` for the limits.
+:mod:`attend_jax.runtime.safety` for the limits, :mod:`attend_jax.runtime.scan` for ROS ``LaserScan`` input and
+:mod:`attend_jax.runtime.bag` for replaying recorded robot data.
 """
 
 from attend_jax.runtime.observations_np import ObsInputsNp, ObsParams
@@ -16,8 +17,9 @@ from attend_jax.runtime.runtime import (
     state_name,
 )
 from attend_jax.runtime.safety import SafetyLayer, SafetyParams
+from attend_jax.runtime.scan import LaserScan
 
 __all__ = [
-    "FALLBACK", "AttendantRuntime", "ObsInputsNp", "ObsParams", "PolicyRunner", "RuntimeConfig", "SafetyLayer",
-    "SafetyParams", "Tracks", "state_name",
+    "FALLBACK", "AttendantRuntime", "LaserScan", "ObsInputsNp", "ObsParams", "PolicyRunner", "RuntimeConfig",
+    "SafetyLayer", "SafetyParams", "Tracks", "state_name",
 ]

@@ -25,9 +25,13 @@ exist.  Each policy may use its own representation and resolution; each builds i
 
 Inputs of ``step``
 ------------------
-* ``ranges``: (n_beams,) float, the raw 360 deg scan in metres, beam k at bearing ``2 pi k / n_beams`` from the
-  robot's heading, counter-clockwise (SPEC "LIDAR").  Ranges >= ``max_range`` mean "no return"; ranges below
-  ``min_range`` are clipped up to it.
+* ``ranges``: the scan, either (n_beams,) float, the 360 deg scan in metres in the simulator's convention
+  (beam k at bearing ``2 pi k / n_beams`` from the robot's heading, counter-clockwise, SPEC "LIDAR"; values
+  >= ``max_range`` or +inf mean "no return", values below ``min_range`` are clipped up to it, -inf is a hit at
+  ``min_range``, NaN and negatives are invalid), or one :class:`~attend_jax.runtime.scan.LaserScan` (or a
+  ``sensor_msgs/LaserScan``-like object) or a list of them, one per scanner, with any beam count and mounting
+  pose: REP 117 meanings, resampled onto each policy's centre rays (:mod:`attend_jax.runtime.scan`).  A
+  policy's rays are ``policy.json``'s ``input.n_beams`` where it records them, else ``RuntimeConfig.n_beams``.
 * ``tracks``: :class:`Tracks` or a mapping with the same keys: per person ``ids`` (P,) int, ``pos`` (P, 2) m,
   ``vel`` (P, 2) m/s (the person's ground velocity expressed in the robot frame, not relative to the
   robot), ``height`` (P,) m, ``yaw`` (P,) rad (body orientation in the robot frame), and optionally ``stamp``
@@ -37,14 +41,22 @@ Inputs of ``step``
 * ``route`` (only for a policy trained with ``obs.route_hint``, whose ``policy.json`` has ``input.route_hint``):
   (M, 2) m, the user's remaining route waypoints in order, robot frame.
 
-Reason codes in ``info["reason"]`` (None when the step was valid): ``scan_type``, ``scan_length``,
-``scan_nonfinite``, ``scan_negative`` (see :mod:`.safety`), ``time_nonfinite``, ``time_not_increasing``
-(``t`` is not later than the previous valid step), ``tracks_malformed`` (missing keys, inconsistent shapes),
-``tracks_stale`` (``t - stamp > max_track_age_s``) or ``tracks_future`` (``stamp - t > max_track_age_s``),
-``target_missing`` (``target_id`` not among the tracks), ``target_nonfinite``, ``route_missing`` /
-``route_malformed`` (a route policy without a usable ``route``), ``command_nonfinite`` and
-``internal_error: ...`` (any exception, caught: the control loop never sees one).  Other persons' tracks
-with non-finite values are dropped (``info["dropped_tracks"]``) rather than stopping the robot.
+Reason codes in ``info["reason"]`` (None when the step was valid), in the order they are checked:
+``scan_type`` (not an array or LaserScan), ``scan_length`` (a plain array of other than ``n_beams`` values, an
+empty scan), ``scan_malformed`` (a LaserScan field out of its domain), ``scan_invalid_share`` (more than
+``max_invalid_share`` of the beams invalid), ``scan_blind`` (more than ``max_blind_share`` of the centre rays
+outside every scanner's view), ``time_nonfinite``, ``time_not_increasing`` (``t`` is not later than the
+previous valid step), ``tracks_malformed`` (missing keys, inconsistent shapes), ``tracks_stale``
+(``t - stamp > max_track_age_s``) or ``tracks_future`` (``stamp - t > max_track_age_s``), ``target_missing``
+(``target_id`` not among the tracks), ``target_nonfinite``, ``target_out_of_range`` (farther than
+``max_track_range_m`` or faster than ``max_track_speed_mps``), ``route_missing`` / ``route_malformed`` (a
+route policy without a usable ``route``), ``command_nonfinite`` and ``internal_error: ...`` (any exception,
+caught: the control loop never sees one).  Each gives a command ramping to zero.
+
+Counts in ``info`` on every step: ``scan_beams`` (all scanners), ``scan_invalid`` (treated as no return when
+the step goes on), ``scan_no_return``, ``scan_too_close`` (-inf), ``scan_blind``; other persons' unusable
+tracks are dropped rather than stopping the robot: ``dropped_nonfinite``, ``dropped_out_of_range`` and their
+sum ``dropped_tracks`` (:mod:`attend_jax.runtime.tracks`).
 """
 
 from __future__ import annotations
@@ -70,7 +82,9 @@ from attend_jax.runtime.observations_np import (
     build_observation,
 )
 from attend_jax.runtime.policy import PolicyRunner
-from attend_jax.runtime.safety import SafetyLayer, SafetyParams, check_scan
+from attend_jax.runtime.safety import SafetyLayer, SafetyParams
+from attend_jax.runtime.scan import LaserScan, blind_rays, classify_beams, is_plain, read_scans, resample
+from attend_jax.runtime.tracks import Tracks, screen
 from attend_jax.user_state import STATE_NAMES, UserState
 
 F32 = np.float32
@@ -91,38 +105,6 @@ FALLBACK: dict[str, tuple[str, ...]] = {
 
 
 @dataclass(frozen=True)
-class Tracks:
-    """The person tracker's output for one scan, robot frame (x forward, y left)."""
-
-    ids: np.ndarray  # (P,) int64 track ids
-    pos: np.ndarray  # (P, 2) float64 m
-    vel: np.ndarray  # (P, 2) float64 m/s, ground velocity expressed in the robot frame
-    height: np.ndarray  # (P,) float64 m, detected height
-    yaw: np.ndarray  # (P,) float64 rad, body orientation in the robot frame
-    stamp: float | None = None  # s, detection time on the scan's clock (None = the scan's time)
-
-    @classmethod
-    def from_any(cls, obj: Tracks | Mapping[str, Any]) -> Tracks:
-        """A :class:`Tracks` from itself or a mapping with the same keys; raises ``ValueError`` if malformed."""
-        if isinstance(obj, Tracks):
-            d: Mapping[str, Any] = obj.__dict__
-        elif isinstance(obj, Mapping):
-            d = obj
-        else:
-            raise ValueError(f"tracks must be Tracks or a mapping, got {type(obj).__name__}")
-        ids = np.asarray(d["ids"]).reshape(-1)
-        p = ids.shape[0]
-        if ids.dtype.kind not in "iu" and p:
-            raise ValueError("tracks.ids must be integers")
-        pos = np.asarray(d["pos"], np.float64).reshape(p, 2)
-        vel = np.asarray(d["vel"], np.float64).reshape(p, 2)
-        height = np.asarray(d["height"], np.float64).reshape(p)
-        yaw = np.asarray(d["yaw"], np.float64).reshape(p)
-        stamp = d.get("stamp")
-        return cls(ids.astype(np.int64), pos, vel, height, yaw, None if stamp is None else float(stamp))
-
-
-@dataclass(frozen=True)
 class RuntimeConfig:
     """Settings of :class:`AttendantRuntime` (defaults = the simulator's config defaults)."""
 
@@ -137,13 +119,25 @@ class RuntimeConfig:
     hmm: temporal_np.HmmTables = field(default_factory=temporal_np.HmmTables)
     cascade: classify_np.CascadeParams = field(default_factory=classify_np.CascadeParams)
     max_track_age_s: float = 0.3  # s, tracks older (or newer) than this relative to the scan are stale
+    max_track_range_m: float = 20.0  # m, a track farther from the robot is dropped (the LIDAR's max range)
+    max_track_speed_mps: float = 10.0  # m/s, a track moving faster is dropped (5x a brisk walk: a tracker error)
+    max_invalid_share: float = 0.1  # fraction (0..1) of all scanners' beams that may be invalid (NaN, below
+    # range_min) before the scan is refused; fewer are treated as no return (module scan.py)
+    max_blind_share: float = 0.0  # fraction (0..1) of the centre rays that may lie outside every scanner's
+    # field of view (reported as no return); one 270 deg scanner needs 0.25
+    scan_edge_m: float = 0.1  # m, resampling: neighbouring beams of one scanner whose ranges differ by more end
+    # on different objects (a depth edge), not on one surface
+    scan_shadow_tol_m: float = 0.05  # m, resampling: an edge one scanner sees is dropped where another scanner
+    # saw more than this past it (the first scanner's shadow); about 2 sigma of a LIDAR's range noise
     static_height_m: float = 2.5  # m, OI height of a hit not on a person (the simulator's wall height)
     label_tol_m: float = 0.10  # m, OI: a hit within person_radius + this of a track belongs to that person
 
 
 def _empty_info() -> dict[str, Any]:
     return {"reason": None, "policy": None, "state_raw": None, "requested": None, "stop": False,
-            "dropped_tracks": 0, "d_fwd": math.nan, "d_back": math.nan}
+            "scan_beams": 0, "scan_invalid": 0, "scan_no_return": 0, "scan_too_close": 0, "scan_blind": 0,
+            "dropped_tracks": 0, "dropped_nonfinite": 0, "dropped_out_of_range": 0,
+            "d_fwd": math.nan, "d_back": math.nan}
 
 
 class AttendantRuntime:
@@ -186,7 +180,12 @@ class AttendantRuntime:
         safety = config.safety or SafetyParams(v_max=float(scale[0]), w_max=float(scale[1]),
                                                min_range=config.min_range, max_range=config.max_range, **acc)
         self.safety = SafetyLayer(safety)
-        self._dirs = beam_dirs(config.n_beams)
+        # the centre rays each policy was trained on: policy.json's input.n_beams where it records it
+        self.state_beams: dict[UserState, int] = {st: int(p.meta["input"].get("n_beams") or config.n_beams)
+                                                  for st, p in self.state_policy.items()}
+        self._dirs: dict[int, tuple[np.ndarray, np.ndarray]] = {n: beam_dirs(n) for n in
+                                                                {config.n_beams, *self.state_beams.values()}}
+        self._blind: dict[tuple, int] = {}  # scanner geometry -> blind centre rays (fixed per robot)
         self._log_a = temporal_np.transition_log(config.hmm.switch_prob, safety.dt)  # (4, 4)
         self._log_p, self._log_q = temporal_np.emission_log(config.hmm.p_bits)  # (4, 3) each
         self.reset()
@@ -263,12 +262,30 @@ class AttendantRuntime:
         except Exception as e:  # the control loop must never see an exception
             return self._invalid(info, f"internal_error: {type(e).__name__}: {e}")
 
+    def _blind_count(self, scans: tuple[LaserScan, ...]) -> int:
+        """Centre rays (of ``config.n_beams``) outside every scanner's view, cached per scanner geometry."""
+        key = tuple((s.angle_min, s.angle_increment, s.ranges.shape[0], s.mount) for s in scans)
+        if key not in self._blind:
+            if len(self._blind) > 16:  # a robot has one geometry; a caller changing it every step is not cached
+                self._blind.clear()
+            self._blind[key] = int(blind_rays(scans, self.config.n_beams).sum())
+        return self._blind[key]
+
     def _step(self, ranges: Any, tracks_in: Any, target_id: int, t: float, info: dict[str, Any], route: Any = None
               ) -> tuple[np.ndarray, UserState | None, dict[str, Any]]:
         c = self.config
-        r, reason = check_scan(ranges, c.n_beams)
+        scans, reason = read_scans(ranges, c.n_beams, c.max_range)
         if reason:
             return self._invalid(info, reason)
+        beams = classify_beams(scans)
+        info.update(scan_beams=beams.n, scan_invalid=beams.invalid, scan_no_return=beams.no_return,
+                    scan_too_close=beams.too_close)
+        if beams.invalid > c.max_invalid_share * beams.n:
+            return self._invalid(info, "scan_invalid_share")
+        plain = len(scans) == 1 and is_plain(scans[0], c.n_beams)
+        info["scan_blind"] = 0 if plain else self._blind_count(scans)
+        if info["scan_blind"] > c.max_blind_share * c.n_beams:
+            return self._invalid(info, "scan_blind")
         try:
             t = float(t)
         except (TypeError, ValueError):
@@ -289,25 +306,11 @@ class AttendantRuntime:
         hits = np.flatnonzero(tracks.ids == target_id) if target_id is not None else np.zeros(0, int)
         if hits.shape[0] == 0:
             return self._invalid(info, "target_missing")
-        ti = int(hits[0])
-        finite = (np.isfinite(tracks.pos).all(axis=1) & np.isfinite(tracks.vel).all(axis=1)
-                  & np.isfinite(tracks.height) & np.isfinite(tracks.yaw))
-        if not finite[ti]:
-            return self._invalid(info, "target_nonfinite")
-        keep = finite.copy()
-        info["dropped_tracks"] = int((~finite).sum())
-        if not keep.all():
-            idx = np.flatnonzero(keep)
-            ti = int(np.flatnonzero(idx == ti)[0])
-            tracks = Tracks(tracks.ids[idx], tracks.pos[idx], tracks.vel[idx], tracks.height[idx],
-                            tracks.yaw[idx], tracks.stamp)
+        tracks, ti, counts, reason = screen(tracks, int(hits[0]), c.max_track_range_m, c.max_track_speed_mps)
+        info.update(counts)
+        if reason:
+            return self._invalid(info, reason)
         self.last_t = t
-
-        # 1. the scan, as the simulator delivers it: clipped ranges, "no return" at max_range
-        r = np.clip(r, F32(c.min_range), F32(c.max_range))
-        hit_valid = r < F32(c.max_range)
-        cos_b, sin_b = self._dirs
-        hit_xy = np.stack([r * cos_b, r * sin_b], axis=-1)
 
         # 2. the user state
         others = np.arange(tracks.ids.shape[0]) != ti
@@ -330,10 +333,19 @@ class AttendantRuntime:
             route_xy, reason = check_route(route)
             if reason:
                 return self._invalid(info, reason)
+        # the scan as the simulator delivers it to this policy: its centre rays, clipped, max_range = no return
+        n = self.state_beams[self.state]
+        grid = plain and n == c.n_beams
+        ray_r = np.where(np.isnan(beams.hit_r[0]), np.inf, beams.hit_r[0]) if grid else resample(
+            scans, beams, n, c.max_range, c.scan_edge_m, c.scan_shadow_tol_m)
+        r = np.clip(ray_r.astype(F32), F32(c.min_range), F32(c.max_range))
+        hit_valid = r < F32(c.max_range)
+        cos_b, sin_b = self._dirs[n]
+        hit_xy = np.stack([r * cos_b, r * sin_b], axis=-1)
         if kind == "oi":
             hit_kind, hit_height = self._label_hits(hit_xy, hit_valid, tracks, ti)
         else:  # only OI reads them
-            hit_kind, hit_height = np.zeros(c.n_beams, np.int32), np.zeros(c.n_beams, F32)
+            hit_kind, hit_height = np.zeros(n, np.int32), np.zeros(n, F32)
         inp = ObsInputsNp(
             ranges=r, hit_kind=hit_kind, hit_height=hit_height, hit_xy=hit_xy, hit_valid=hit_valid,
             target_pos=tracks.pos[ti].astype(F32), target_vel=tracks.vel[ti].astype(F32), target_valid=True,
@@ -346,14 +358,15 @@ class AttendantRuntime:
         info["requested"] = req
         info["action"] = req / policy.action_scale
 
-        # 4. safety
-        v, w, flags = self.safety.filter(float(req[0]), float(req[1]), hit_xy, hit_valid)
+        # 4. safety, on the scanners' own hit points (the policy's rays where they are the scan itself)
+        pts, ok = (hit_xy, hit_valid) if grid else (beams.points, np.ones(beams.points.shape[0], bool))
+        v, w, flags = self.safety.filter(float(req[0]), float(req[1]), pts, ok)
         info.update(flags)
         return np.array([v, w]), self.state, info
 
 
 def check_route(route: Any) -> tuple[np.ndarray | None, str | None]:
-    """Validate the user's route for a route-hint policy (like :func:`.safety.check_scan` for the scan):
+    """Validate the user's route for a route-hint policy (like :func:`.scan.read_scans` for the scan):
     ``(waypoints (M, 2) float32, None)`` or ``(None, "route_missing" | "route_malformed")``."""
     if route is None:
         return None, "route_missing"

@@ -21,11 +21,11 @@ Command limits (applied in this order, every control period)
    (then that step alone may exceed the acceleration limit, as the motor driver's own ramp takes over).
 
 Because the output always lies between the previous output and a target inside the velocity limits, both
-limits hold for every sequence of inputs (``tests/test_runtime_safety.py`` checks it with hypothesis).
+limits hold for every sequence of inputs (``tests/runtime/test_runtime_safety.py`` checks it with hypothesis).
 
-Input checks (``check_scan``; the runtime adds the track and time checks), reason codes:
-``scan_type`` (not convertible to a float array), ``scan_length`` (not ``n_beams`` values),
-``scan_nonfinite`` (NaN or inf), ``scan_negative`` (a range below 0).
+The hit points come from the runtime: the scan itself in the simulator's convention, or every scanner's own
+hits in the robot frame for ``LaserScan`` input (:mod:`.scan`; the input checks and their reason codes are
+there and in :mod:`.runtime`).
 """
 
 from __future__ import annotations
@@ -34,8 +34,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-F32 = np.float32
 
 
 @dataclass(frozen=True)
@@ -58,21 +56,6 @@ class SafetyParams:
     def footprint_m(self) -> float:
         """m, radius of the inflated footprint R = robot_radius + margin."""
         return self.robot_radius + self.margin
-
-
-def check_scan(ranges: object, n_beams: int) -> tuple[np.ndarray | None, str | None]:
-    """Validate a raw scan: ``(ranges (n_beams,) float32 as given, None)`` or ``(None, reason code)``."""
-    try:
-        r = np.asarray(ranges, dtype=np.float64)
-    except (TypeError, ValueError):
-        return None, "scan_type"
-    if r.ndim != 1 or r.shape[0] != n_beams:
-        return None, "scan_length"
-    if not np.all(np.isfinite(r)):
-        return None, "scan_nonfinite"
-    if np.any(r < 0.0):
-        return None, "scan_negative"
-    return r.astype(F32), None
 
 
 def free_distances(hit_xy: np.ndarray, hit_valid: np.ndarray, footprint_m: float) -> tuple[float, float]:

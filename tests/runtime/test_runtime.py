@@ -298,7 +298,7 @@ def test_invalid_inputs_give_reasons(policy_dir):
     good, tr = wall_scan(3.0), tracks(target_vel=(0.7, 0.0))
     cases = [
         ((good[:-1], tr, 7, 0.0), "scan_length"),
-        ((np.r_[good[:-1], np.nan], tr, 7, 0.0), "scan_nonfinite"),
+        ((np.full(720, np.nan), tr, 7, 0.0), "scan_invalid_share"),  # one NaN is no return (tests/runtime/test_scan.py)
         ((good, tr, 99, 0.0), "target_missing"),
         ((good, tr, None, 0.0), "target_missing"),
         ((good, {"ids": [7]}, 7, 0.0), "tracks_malformed"),

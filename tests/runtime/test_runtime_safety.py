@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from attend_jax.runtime.safety import SafetyLayer, SafetyParams, braking_speed, check_scan, free_distances
+from attend_jax.runtime.safety import SafetyLayer, SafetyParams, braking_speed, free_distances
 
 P = SafetyParams()
 EPS = 1e-12
@@ -116,22 +116,3 @@ def test_braking_cap_stops_before_a_static_wall():
         assert x >= P.footprint_m - 1e-9
     assert v == 0.0 and x < P.footprint_m + 0.05
     assert flags["speed_capped"]
-
-
-@pytest.mark.parametrize(
-    "ranges, reason",
-    [
-        (np.ones(719), "scan_length"),
-        (np.ones((720, 1)), "scan_length"),
-        (np.r_[np.ones(719), np.nan], "scan_nonfinite"),
-        (np.r_[np.ones(719), np.inf], "scan_nonfinite"),
-        (np.r_[np.ones(719), -0.1], "scan_negative"),
-        ("not a scan", "scan_type"),
-        (None, "scan_length"),
-        (np.ones(720), None),
-    ],
-)
-def test_check_scan(ranges, reason):
-    r, got = check_scan(ranges, 720)
-    assert got == reason
-    assert (r is None) == (reason is not None)
