@@ -314,3 +314,15 @@ def test_a_policy_gets_the_beam_count_it_was_trained_on(tmp_path):
     obs = np.concatenate([scan[::2] / 20.0, [1.0 / 5.0, 0.2 / 5.0, 0.6 / 2.0, 0.0], np.zeros(16)])
     want = PolicyRunner.load(tmp_path / "walk").command(obs.astype(np.float32))
     np.testing.assert_allclose(info["requested"], want, rtol=1e-5, atol=1e-6)
+
+
+def test_bag_module_imports_no_jax_rosbags_or_matplotlib():
+    """The replay's optional packages load only when a bag is read or a plot drawn (works without rosbags)."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nimport attend_jax.runtime.bag, attend_jax.runtime.bag_demo\n"
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('jax', 'rosbags', 'matplotlib', 'scipy')]\n"
+            "assert not bad, bad\nprint('ok')\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert res.returncode == 0 and "ok" in res.stdout, res.stderr
