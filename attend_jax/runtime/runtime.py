@@ -83,7 +83,15 @@ from attend_jax.runtime.observations_np import (
 )
 from attend_jax.runtime.policy import PolicyRunner
 from attend_jax.runtime.safety import SafetyLayer, SafetyParams
-from attend_jax.runtime.scan import LaserScan, blind_rays, classify_beams, is_plain, read_scans, resample
+from attend_jax.runtime.scan import (
+    LaserScan,
+    blind_rays,
+    classify_beams,
+    hit_points,
+    is_plain,
+    read_scans,
+    resample,
+)
 from attend_jax.runtime.tracks import Tracks, screen
 from attend_jax.user_state import STATE_NAMES, UserState
 
@@ -359,7 +367,11 @@ class AttendantRuntime:
         info["action"] = req / policy.action_scale
 
         # 4. safety, on the scanners' own hit points (the policy's rays where they are the scan itself)
-        pts, ok = (hit_xy, hit_valid) if grid else (beams.points, np.ones(beams.points.shape[0], bool))
+        if grid:
+            pts, ok = hit_xy, hit_valid
+        else:
+            pts = hit_points(scans, beams)
+            ok = np.ones(pts.shape[0], bool)
         v, w, flags = self.safety.filter(float(req[0]), float(req[1]), pts, ok)
         info.update(flags)
         return np.array([v, w]), self.state, info

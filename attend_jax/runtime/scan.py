@@ -58,6 +58,7 @@ quarter by setting 0.25).  Everything here is numpy and never raises on bad data
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -157,41 +158,54 @@ def read_scans(obj: object, n_beams: int, max_range: float) -> tuple[tuple[Laser
 
 @dataclass(frozen=True)
 class Beams:
-    """The beams of all scanners, classified (REP 117) and as robot-frame points."""
+    """The beams of all scanners, classified (REP 117)."""
 
     n: int  # beams in all scanners
     invalid: int  # NaN or finite below range_min
     no_return: int  # +inf or at / beyond range_max
     too_close: int  # -inf (a hit at range_min)
-    points: np.ndarray  # (M, 2) float64 m, robot frame, the hits of all scanners
     hit_r: tuple[np.ndarray, ...]  # per scanner (N_s,) float64 m from the scanner, NaN where the beam did not hit
 
 
-def _directions(s: LaserScan) -> np.ndarray:
-    """(N,) float64 rad, robot-frame direction of each beam of ``s``."""
-    return s.mount[2] + s.angle_min + s.angle_increment * np.arange(np.asarray(s.ranges).shape[0])
+@functools.lru_cache(maxsize=16)
+def _unit(angle0: float, step: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(cos, sin) (n,) float64 of the robot-frame directions ``angle0 + step * i`` (one scanner geometry)."""
+    a = angle0 + step * np.arange(n)
+    c, s = np.cos(a), np.sin(a)
+    c.flags.writeable = s.flags.writeable = False  # shared by every scan of this geometry
+    return c, s
+
+
+def _dirs(s: LaserScan) -> tuple[np.ndarray, np.ndarray]:
+    return _unit(s.mount[2] + s.angle_min, s.angle_increment, np.asarray(s.ranges).shape[0])
 
 
 def classify_beams(scans: Sequence[LaserScan]) -> Beams:
-    """Count the beam kinds and place the hits (the table in the module docstring)."""
+    """Count the beam kinds and keep the hits' ranges (the table in the module docstring)."""
     n = invalid = no_return = too_close = 0
-    pts, rs = [], []
+    rs = []
     for s in scans:
         r = np.asarray(s.ranges, np.float64)
         with np.errstate(invalid="ignore"):
             bad = np.isnan(r) | (np.isfinite(r) & (r < s.range_min))
             far = r >= s.range_max
         close = r == -np.inf
-        hit = ~bad & ~far
-        rr = np.where(hit, np.where(close, s.range_min, r), np.nan)
-        ang = _directions(s)
-        pts.append(np.stack([s.mount[0] + rr[hit] * np.cos(ang[hit]), s.mount[1] + rr[hit] * np.sin(ang[hit])], -1))
-        rs.append(rr)
+        rs.append(np.where(bad | far, np.nan, np.where(close, s.range_min, r)))
         n += r.shape[0]
         invalid += int(bad.sum())
         no_return += int(far.sum())
         too_close += int(close.sum())
-    return Beams(n, invalid, no_return, too_close, np.concatenate(pts).reshape(-1, 2), tuple(rs))
+    return Beams(n, invalid, no_return, too_close, tuple(rs))
+
+
+def hit_points(scans: Sequence[LaserScan], beams: Beams) -> np.ndarray:
+    """(M, 2) float64 m: the hits of all scanners as robot-frame points."""
+    pts = []
+    for s, rr in zip(scans, beams.hit_r, strict=True):
+        c, sn = _dirs(s)
+        hit = ~np.isnan(rr)
+        pts.append(np.stack([s.mount[0] + rr[hit] * c[hit], s.mount[1] + rr[hit] * sn[hit]], -1))
+    return np.concatenate(pts).reshape(-1, 2)
 
 
 def is_plain(s: LaserScan, n_beams: int) -> bool:
@@ -251,8 +265,8 @@ class _Fan:
 def _fan(s: LaserScan, hit_r: np.ndarray, far_m: float, edge_m: float) -> _Fan:
     far = np.isnan(hit_r)
     rho = np.where(far, max(s.range_max, far_m), hit_r)
-    ang = _directions(s)
-    xy = np.stack([s.mount[0] + rho * np.cos(ang), s.mount[1] + rho * np.sin(ang)], -1)
+    c, sn = _dirs(s)
+    xy = np.stack([s.mount[0] + rho * c, s.mount[1] + rho * sn], -1)
     n = rho.shape[0]
     wraps = n > 1 and abs(n * abs(s.angle_increment) - TWO_PI) < 0.5 * abs(s.angle_increment)
     i0 = np.arange(n if wraps else n - 1)

@@ -15,7 +15,7 @@ from reference import raycast_np
 
 from attend_jax.policy_io.format import export_policy
 from attend_jax.runtime import AttendantRuntime, LaserScan, PolicyRunner, RuntimeConfig
-from attend_jax.runtime.scan import blind_rays, classify_beams, read_scans, resample
+from attend_jax.runtime.scan import blind_rays, classify_beams, hit_points, read_scans, resample
 
 ROOT = Path(__file__).resolve().parents[2]
 N = 720
@@ -114,7 +114,7 @@ def test_rep117_beam_meanings(value, counts, hit_r):
     want = [[0.1 + math.cos(0.8), -0.2 + math.sin(0.8)]]
     if hit_r is not None:
         want.append([0.1 + hit_r * math.cos(0.81), -0.2 + hit_r * math.sin(0.81)])
-    np.testing.assert_allclose(b.points, want, atol=1e-12)
+    np.testing.assert_allclose(hit_points([s], b), want, atol=1e-12)
 
 
 def _runtime(**kw) -> AttendantRuntime:
