@@ -283,8 +283,8 @@ class AttendantRuntime:
               ) -> tuple[np.ndarray, UserState | None, dict[str, Any]]:
         c = self.config
         scans, reason = read_scans(ranges, c.n_beams, c.max_range)
-        if reason:
-            return self._invalid(info, reason)
+        if scans is None:
+            return self._invalid(info, reason or "scan_type")
         beams = classify_beams(scans)
         info.update(scan_beams=beams.n, scan_invalid=beams.invalid, scan_no_return=beams.no_return,
                     scan_too_close=beams.too_close)

@@ -62,6 +62,7 @@ import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -87,8 +88,10 @@ class LaserScan:
         """From any object with the LaserScan attributes (a ``rosbags`` message).  ``upside_down``: the scanner's
         z axis points down, so its angles turn clockwise in the robot frame (the angles are negated)."""
         s = -1.0 if upside_down else 1.0
-        return cls(s * float(msg.angle_min), s * float(msg.angle_increment), float(msg.range_min),  # type: ignore[attr-defined]
-                   float(msg.range_max), np.asarray(msg.ranges), tuple(float(v) for v in mount))  # type: ignore[attr-defined]
+        m: Any = msg
+        x, y, yaw = (float(v) for v in mount)
+        return cls(s * float(m.angle_min), s * float(m.angle_increment), float(m.range_min), float(m.range_max),
+                   np.asarray(m.ranges), (x, y, yaw))
 
 
 def plain_scan(ranges: np.ndarray, max_range: float) -> LaserScan:
@@ -102,7 +105,8 @@ def _one(obj: object) -> LaserScan | None:
     if isinstance(obj, LaserScan):
         return obj
     if isinstance(obj, Mapping) and all(f in obj for f in _FIELDS):
-        return LaserScan(*(obj[f] for f in _FIELDS), obj.get("mount", (0.0, 0.0, 0.0)))
+        return LaserScan(obj["angle_min"], obj["angle_increment"], obj["range_min"], obj["range_max"], obj["ranges"],
+                         obj.get("mount", (0.0, 0.0, 0.0)))
     if not isinstance(obj, (Mapping, np.ndarray)) and all(hasattr(obj, f) for f in _FIELDS):
         return LaserScan.from_msg(obj, getattr(obj, "mount", (0.0, 0.0, 0.0)))
     return None
