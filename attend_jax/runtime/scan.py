@@ -42,13 +42,14 @@ reaches ``max(range_max, max_range)``).  Between two neighbouring beams the poly
 A centre ray's range is its nearest crossing of these edges, leaving out crossings where another scanner saw
 more than ``scan_shadow_tol_m`` past the same point (that edge was the first scanner's shadow, not a
 surface); no crossing = no return.  Where no scanner saw a stretch of the ray (a shadow), the ray stops at the
-shadow's edge: the resampled scan never reports space as free that no scanner saw.  The error against the
-simulator's own 360 deg scan of the same scene, measured by ``tests/runtime/test_scan.py`` for two UST-20LX
-(270 deg, 0.25 deg) on opposite corners: 98.7 % of the rays whose stretch some scanner saw are within 1 cm;
-every such ray away from an object's silhouette (the neighbouring rays' ranges within 0.1 m) is within
-``scan_shadow_tol_m`` plus the change to its neighbours; and no ray reports a range beyond that bound (rays in
-a shadow report less).  At a silhouette a ray passing within about one scanner beam of the object's rim may
-see either side, as a real 360 deg scanner would.
+shadow's edge: apart from the one-beam wedge beside a depth edge, the resampled scan reports no space as free
+that no scanner saw.  The error against the simulator's own 360 deg scan of the same scene, measured by
+``tests/runtime/test_scan.py`` for two UST-20LX (270 deg, 0.25 deg) on opposite corners in random rooms: at
+least 98 % of the rays whose whole stretch some scanner saw are within 1 cm; every such ray away from an
+object's silhouette (its neighbours' ranges within 0.1 m of its own) is within ``scan_shadow_tol_m`` plus the
+change to its neighbours; and no ray away from a silhouette reports farther than that (rays in a shadow report
+nearer).  At a silhouette, a ray passing within about one scanner beam of the object's rim may see either
+side, as a real 360 deg scanner would.
 
 Coverage: a centre ray whose bearing lies outside every scanner's field of view (its beams' directions, far
 field) is **blind**; it is reported as no return and counted, and the runtime refuses a scan whose blind share
