@@ -1,9 +1,12 @@
 """Table I reproduction: the paper's cascade vs the HMM filter on the synthetic lab dataset.
 
-Usage: python scripts/eval_classifier.py [--json] [--fit] [--calibrate]
+Usage: python scripts/eval_classifier.py [--json] [--fit] [--calibrate] [--data DIR]
   --json       print the full report as JSON
   --fit        refit the HMM emission table on the calibrated set and print it
   --calibrate  rerun the dataset calibration grid search (about 30 s) and print the best knobs
+  --data DIR   the ETH/UCY folder of the real-track check (DIR/<scene>/obsmat.txt, written by
+               `attend-data ethucy --dest DIR`); default ../shared/data/eth_ucy beside the repository,
+               and the check is skipped when that is absent
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import json
 import numpy as np
 
 from attend_jax.classify import report as cr
+from attend_jax.cli.common import run_cli
 
 
 def _table(name: str, rep: dict, paper: dict | None) -> str:
@@ -30,18 +34,27 @@ def _table(name: str, rep: dict, paper: dict | None) -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--fit", action="store_true")
     ap.add_argument("--calibrate", action="store_true")
-    args = ap.parse_args()
+    ap.add_argument("--data", default=None, metavar="DIR", help="ETH/UCY folder (default: ../shared/data/eth_ucy)")
+    args = ap.parse_args(argv)
+    run_cli(lambda: _run(args))
+
+
+def _run(args: argparse.Namespace) -> None:
     if args.calibrate:
         knobs, acc, scored = cr.calibrate()
         best = {k: getattr(knobs, k) for k in cr.CALIBRATION_GRID}
         print(json.dumps({"best": best, "accuracy": acc, "score_pp": min(s for _, s in scored)}, indent=1))
         return
-    rep = cr.evaluate(fit=args.fit)
+    if args.data is not None:
+        from attend_jax.data import ethucy
+
+        ethucy.find_root(args.data)  # a --data folder without scenes fails before the 13-28 s report
+    rep = cr.evaluate(fit=args.fit, eth_root=args.data)
     if args.json:
         print(json.dumps(rep, indent=1, default=float))
         return

@@ -196,15 +196,17 @@ def ethucy_check(tables, root=None, pos_std: float = 0.05, vel_alpha: float = 0.
     Speed per frame = exponentially smoothed (``vel_alpha``) finite differences of the positions at
     0.4 s/frame, optionally after adding the SPEC detector noise ``pos_std`` (m) to every position; the
     first frame of a run has no difference and is skipped.  Height and talk geometry are not in the data,
-    so both classifiers can only answer walking or standing here.  Returns {} with a reason when the
-    folder is absent.
+    so both classifiers can only answer walking or standing here.  ``root``: the data folder (one
+    sub-folder per scene; FileNotFoundError when it holds none); None: the fallback
+    ``../shared/data/eth_ucy``, and ``{"skipped": reason}`` when that is absent too.
     """
     from attend_jax.classify import hmm_np as temporal_np
     from attend_jax.data import ethucy
 
     r = ethucy.find_root(root)
     if r is None:
-        return {"skipped": "ETH/UCY folder ../shared/data/eth_ucy not found"}
+        return {"skipped": f"no --data DIR given and no ETH/UCY folder at {ethucy.FALLBACK_LABEL} "
+                           "(attend-data ethucy --dest DIR fetches it)"}
     tracks = [t for sc in ethucy.SCENES if (r / sc / "obsmat.txt").exists() for t in ethucy.load_tracks(r / sc)]
     rng = np.random.default_rng(seed)
     out: dict = {"frames": 0, "tracks": len(tracks)}
@@ -242,7 +244,8 @@ def evaluate(seed: int = 0, heldout_seed: int = 1, fit: bool = False, eth_root=N
     """Cascade vs HMM filter on the calibrated set and on a held-out set (other seed, worse detector).
 
     ``fit=True`` refits the emission table on the calibrated set (otherwise the stored default, which
-    was fitted the same way, is used).  Returns the JSON-able report of ``scripts/eval_classifier.py``.
+    was fitted the same way, is used).  ``eth_root``: the ETH/UCY folder of :func:`ethucy_check` (None: its
+    fallback).  Returns the JSON-able report of ``scripts/eval_classifier.py``.
     """
     from attend_jax.classify import hmm_np as temporal_np
 

@@ -1,7 +1,8 @@
-"""Minimal loader for the ETH/UCY trajectories in ``shared/data/eth_ucy`` (obsmat.txt, 0.4 s per frame).
+"""Minimal loader for the ETH/UCY trajectories (obsmat.txt, 0.4 s per frame).
 
 Only what the classifier check needs: per pedestrian, the contiguous runs of annotated positions.
-Each ``obsmat.txt`` row is ``frame id pos_x pos_z pos_y v_x v_z v_y`` (m, m/s; z unused).
+Each ``obsmat.txt`` row is ``frame id pos_x pos_z pos_y v_x v_z v_y`` (m, m/s; z unused).  The folder holds
+one sub-folder per scene; ``attend-data ethucy --dest DIR`` (:mod:`attend_jax.data.download`) writes it.
 """
 
 from __future__ import annotations
@@ -12,13 +13,31 @@ import numpy as np
 
 FRAME_DT = 0.4  # s between consecutive annotated frames
 SCENES = ("seq_eth", "seq_hotel", "zara01", "zara02")
-DEFAULT_ROOT = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "eth_ucy"
+# fallback folder when no --data DIR is given: shared/data/eth_ucy beside the repository checkout
+DEFAULT_ROOT = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "eth_ucy"
+FALLBACK_LABEL = "../shared/data/eth_ucy"  # how reports name the fallback (relative to the repository)
+
+
+def has_scenes(root: str | Path) -> bool:
+    """Whether ``root`` holds at least one scene folder with an ``obsmat.txt``."""
+    return any((Path(root) / sc / "obsmat.txt").is_file() for sc in SCENES)
 
 
 def find_root(root: str | Path | None = None) -> Path | None:
-    """The data folder if it exists (``root`` or ``../shared/data/eth_ucy`` beside the repo), else None."""
-    for cand in ([Path(root)] if root is not None else []) + [DEFAULT_ROOT, Path("../shared/data/eth_ucy")]:
-        if (cand / SCENES[0] / "obsmat.txt").exists():
+    """The ETH/UCY data folder.
+
+    ``root`` given: that folder, which must hold at least one of :data:`SCENES` (``<scene>/obsmat.txt``),
+    else FileNotFoundError naming it.  ``root`` None: the fallback ``shared/data/eth_ucy`` beside the
+    repository, or ``../shared/data/eth_ucy`` from the working directory, if one holds a scene; else None.
+    """
+    if root is not None:
+        if not has_scenes(root):
+            scenes = "/, ".join(SCENES)
+            raise FileNotFoundError(f"{root}: no ETH/UCY scene folder ({scenes}/ with obsmat.txt); "
+                                    f"attend-data ethucy --dest {root} fetches them")
+        return Path(root).resolve()
+    for cand in (DEFAULT_ROOT, Path(FALLBACK_LABEL)):
+        if has_scenes(cand):
             return cand.resolve()
     return None
 
