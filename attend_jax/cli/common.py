@@ -7,18 +7,21 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+#: (module, class) of the expected errors beside ConfigError and FileNotFoundError; a class counts only when its
+#: module was imported (an error of a module never loaded cannot have been raised), so reporting an error
+#: never imports JAX
+_EXPECTED = (("attend_jax.sim.world", "WorldError"), ("attend_jax.agents.ddpg.train", "TrainError"),
+             ("attend_jax.data.download", "DataError"), ("attend_jax.reward.prior", "PriorError"))
+
 
 def expected_errors() -> tuple[type[BaseException], ...]:
-    from attend_jax.config import ConfigError
-    from attend_jax.sim.world import WorldError
+    from attend_jax.config_schema import ConfigError
 
-    errs: list[type[BaseException]] = [ConfigError, WorldError, FileNotFoundError]
-    try:
-        from attend_jax.agents.ddpg.train import TrainError
-
-        errs.append(TrainError)
-    except ImportError:
-        pass
+    errs: list[type[BaseException]] = [ConfigError, FileNotFoundError]
+    for mod, name in _EXPECTED:
+        cls = getattr(sys.modules.get(mod), name, None)
+        if isinstance(cls, type) and issubclass(cls, BaseException):
+            errs.append(cls)
     return tuple(errs)
 
 

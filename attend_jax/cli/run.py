@@ -1,6 +1,7 @@
-"""Fig. 16 end to end: the simulator with the numpy robot runtime (classifier + per-state policies) in the loop.
+"""Run the robot runtime: in the simulator (Fig. 16 end to end), or on a recorded ROS bag (``--bag``).
 
     python scripts/attend.py --policies DIR --world configs/worlds/env2.yaml --scenario combined [--gif out.gif] [--seeds N] [--gif-seed K]
+    attend-run --bag FILE --policies DIR --out DIR     # recorded robot data: see attend_jax/runtime/bag.py
 
 DIR holds one exported policy per state (DIR/walk, DIR/stand, DIR/sit, DIR/talk; see attend_jax.runtime).
 Prints a JSON summary: success over the seeds, time in each state's preferred zone, behaviour-switch delays.
@@ -10,13 +11,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from attend_jax.cli.common import run_cli
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    args_in = sys.argv[1:] if argv is None else list(argv)
+    if any(a in ("--bag", "--write-demo") or a.startswith(("--bag=", "--write-demo=")) for a in args_in):
+        from attend_jax.runtime.bag import main as bag_main
+
+        bag_main(args_in)
+        return
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 epilog="With --bag FILE: replay a recorded bag instead (attend-run --bag x --help).")
     ap.add_argument("--policies", required=True)
     ap.add_argument("--world", default="configs/worlds/env2.yaml")
     ap.add_argument("--scenario", default="combined", choices=["walk", "stand", "sit", "talk", "combined"])

@@ -334,7 +334,7 @@ def plot_replay(rows: list[dict[str, Any]], path: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> None:
     """``attend-run --bag FILE --policies DIR --out DIR`` (``--help`` for the options)."""
-    from attend_jax.cli import run_cli
+    from attend_jax.cli.common import run_cli
 
     ap = argparse.ArgumentParser(prog="attend-run", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
