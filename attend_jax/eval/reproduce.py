@@ -53,9 +53,9 @@ from attend_jax.config import Config, ConfigError, config_to_dict, load_config, 
 from attend_jax.eval.curves import plot_curves, read_curves
 
 #: where the typed-in paper numbers come from
-PAPER_REF = ("the paper (shared/paper/000_0baab16ac892fc72.txt), Sec. V, Tables III and IV: 500 trials on "
+PAPER_REF = ("the paper (Kohari, Miura & Oishi), Sec. V, Tables III and IV: 500 trials on "
              "environment 2 after training on environment 1 for \"10,000 epochs\" (no env-step count is given)")
-PAPER_REF_T1 = ("the paper (shared/paper/000_0baab16ac892fc72.txt), Sec. III-C, Table I: 48,087 detections of "
+PAPER_REF_T1 = ("the paper (Kohari, Miura & Oishi), Sec. III-C, Table I: 48,087 detections of "
                 "eight lab members (a dataset that is not public)")
 
 #: the report columns of Tables III / IV, in the paper's order (names as in attend_jax.eval.protocol)
