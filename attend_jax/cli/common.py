@@ -25,8 +25,27 @@ def expected_errors() -> tuple[type[BaseException], ...]:
     return tuple(errs)
 
 
+#: where the commands keep JAX's persistent compilation cache (``$ATTEND_JAX_CACHE``, "0" = off): a program
+#: compiled once is read back from disk by later runs (a protocol program: ~20-35 s -> a few s)
+DEFAULT_CACHE = Path.home() / ".cache" / "attend_jax" / "jax"
+
+
+def use_compilation_cache() -> None:
+    """Point JAX's persistent compilation cache at :data:`DEFAULT_CACHE` (or ``$ATTEND_JAX_CACHE``) through the
+    environment, before JAX is imported; an explicit ``$JAX_COMPILATION_CACHE_DIR`` wins.  Imports nothing."""
+    import os
+
+    where = os.environ.get("ATTEND_JAX_CACHE", str(DEFAULT_CACHE))
+    if where == "0":
+        return
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", where)
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1.0")
+
+
 def run_cli(fn: Callable[[], None]) -> None:
-    """Run ``fn``; a ConfigError / WorldError / TrainError / missing file prints ``error: ...`` and exits 2."""
+    """Run ``fn``; a ConfigError / WorldError / TrainError / missing file prints ``error: ...`` and exits 2.
+    Programs compile through the persistent cache (:func:`use_compilation_cache`)."""
+    use_compilation_cache()
     try:
         fn()
     except expected_errors() as e:

@@ -16,9 +16,13 @@ import sys
 import time
 from pathlib import Path
 
-from attend_jax.agents.ddpg.sweep import format_table, parse_grid, sweep
-from attend_jax.agents.ddpg.train import TrainError
-from attend_jax.config import ConfigError, load_config
+from attend_jax.cli.common import use_compilation_cache
+
+use_compilation_cache()  # before JAX is imported below
+
+from attend_jax.agents.ddpg.sweep import format_table, parse_grid, sweep  # noqa: E402
+from attend_jax.agents.ddpg.train import TrainError  # noqa: E402
+from attend_jax.config import ConfigError, load_config  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
