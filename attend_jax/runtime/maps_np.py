@@ -25,6 +25,7 @@ for walls, persons and capsules.  Measured cost: ``scripts/bench_runtime.py``.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -36,20 +37,70 @@ EMPTY_DISTANCE: float = float("inf")
 _SQRT2 = F32(math.sqrt(2.0))
 
 
-def _edt_sq_cols(mask: np.ndarray) -> np.ndarray:
-    """Squared EDT (int32, in cells^2) of a non-empty (H, W) bool mask, candidates = occupied columns."""
-    h, w = mask.shape
-    cand = np.flatnonzero(mask.any(axis=0))  # (M,) occupied columns
-    m = mask[:, cand]  # (H, M)
-    idx = np.arange(h, dtype=np.int32)[:, None]  # (H, 1)
-    big = np.int32(4 * (h + w))  # farther than any cell: the sentinel of the accumulations
-    up = np.maximum.accumulate(np.where(m, idx, -big), axis=0)  # nearest occupied row at or above
-    dn = np.minimum.accumulate(np.where(m, idx, big)[::-1], axis=0)[::-1]  # ... at or below
-    g = np.minimum(idx - up, dn - idx)  # (H, M) exact 1-D distance, finite: each column has a hit
-    jj = np.arange(w, dtype=np.int32)
-    dcol = (jj[None, :] - cand[:, None].astype(np.int32)) ** 2  # (M, W): (j - j')^2
-    # (M, H, W) candidates; reducing the leading axis is a chain of contiguous elementwise minima.
-    return np.minimum.reduce((g * g).T[:, :, None] + dcol[:, None, :], axis=0)
+@lru_cache(maxsize=16)
+def _edt_tables(h: int, w: int) -> tuple[type, np.ndarray, np.ndarray]:
+    """For (H, W) masks: the integer dtype (int16 when every squared distance fits, N <= 128: twice the SIMD
+    lanes of int32), row indices (H, 1) and the table ``sq[j', j] = (j - j')^2`` (W, W), read-only."""
+    dt = np.int16 if (h - 1) ** 2 + (w - 1) ** 2 <= np.iinfo(np.int16).max else np.int32
+    rows = np.arange(h, dtype=dt)[:, None]
+    j = np.arange(w)
+    sq = ((j[None, :] - j[:, None]) ** 2).astype(dt)
+    for a in (rows, sq):
+        a.setflags(write=False)
+    return dt, rows, sq
+
+
+def _edt_sq(masks: np.ndarray, cand: np.ndarray, counts: list[int]) -> np.ndarray:
+    """Squared EDT (integer, cells^2) of a stack (C, H, W) of non-empty bool masks; ``cand`` (C, W) bool marks
+    each mask's occupied columns (the only candidates, module docstring), ``counts`` their number per mask."""
+    _, h, w = masks.shape
+    dt, rows, sq = _edt_tables(h, w)
+    ci, cj = np.nonzero(cand)  # (M,) mask and column of each candidate, mask-major
+    m = masks.transpose(1, 0, 2)[:, ci, cj]  # (H, M) the candidate columns
+    big = dt(2 * (h + w))  # farther than any cell: the sentinel of the accumulations
+    up = np.maximum.accumulate(np.where(m, rows, -big), axis=0)  # nearest occupied row at or above
+    dn = np.minimum.accumulate(np.where(m, rows, big)[::-1], axis=0)[::-1]  # ... at or below
+    g = np.minimum(rows - up, dn - rows)  # (H, M) exact 1-D distance, finite: each column has a hit
+    g *= g
+    d2 = g.T[:, :, None] + sq[cj][:, None, :]  # (M, H, W): (j - j')^2 + g(i, j')^2 for every candidate j'
+    if len(counts) == 1:
+        return np.minimum.reduce(d2, axis=0)[None]
+    # per mask the minimum over its candidates, a chain of contiguous (H, W) minima (``minimum.reduceat``
+    # computes the same in one call, but through a strided loop that measured ~10x slower here)
+    out = np.empty((len(counts), h, w), dt)
+    a = 0
+    for k, c in enumerate(counts):
+        np.minimum.reduce(d2[a:a + c], axis=0, out=out[k])
+        a += c
+    return out
+
+
+def _edt_stack(masks: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """Squared EDT of the non-empty masks of a stack (C, H, W): ``(d2 (C', H, W), their indices)``.
+    A square mask is transformed in whichever orientation has fewer occupied lines (module docstring)."""
+    c, h, w = masks.shape
+    occ = masks.any(axis=1)  # (C, W) occupied columns
+    n_col = occ.sum(axis=1).tolist()
+    sel = [k for k in range(c) if n_col[k]]
+    flip: list[int] = []  # positions in sel run on the transpose: fewer occupied rows than columns
+    if h == w and sel:
+        occ_r = masks.any(axis=2)  # (C, H) occupied rows
+        n_row = occ_r.sum(axis=1).tolist()
+        flip = [i for i, k in enumerate(sel) if n_row[k] < n_col[k]]
+    if not sel:
+        return np.zeros((0, h, w), np.int32), sel
+    m, cand = (masks, occ) if len(sel) == c else (masks[sel], occ[sel])
+    counts = [n_col[k] for k in sel]
+    if flip:
+        m, cand = m.copy(), cand.copy()
+        m[flip] = m[flip].transpose(0, 2, 1)
+        cand[flip] = occ_r[[sel[i] for i in flip]]
+        for i in flip:
+            counts[i] = n_row[sel[i]]
+    d2 = _edt_sq(m, cand, counts)
+    if flip:
+        d2[flip] = d2[flip].transpose(0, 2, 1)
+    return d2, sel
 
 
 def distance_transform(mask: np.ndarray) -> np.ndarray:
@@ -64,12 +115,31 @@ def distance_transform(mask: np.ndarray) -> np.ndarray:
       mask is empty.
     """
     mask = np.asarray(mask, bool)
-    if not mask.any():
+    if mask.shape[0] != mask.shape[1] and np.count_nonzero(mask.any(axis=0)) > np.count_nonzero(mask.any(axis=1)):
+        return distance_transform(mask.T).T  # _edt_stack turns only square masks
+    d2, sel = _edt_stack(mask[None])
+    if not sel:
         return np.full(mask.shape, F32(EMPTY_DISTANCE))
-    n_cols = int(np.count_nonzero(mask.any(axis=0)))
-    n_rows = int(np.count_nonzero(mask.any(axis=1)))
-    d2 = _edt_sq_cols(mask) if n_cols <= n_rows else _edt_sq_cols(mask.T).T
-    return np.sqrt(d2.astype(F32))
+    return np.sqrt(d2[0].astype(F32))
+
+
+@lru_cache(maxsize=16)
+def _ldm_table(d2_max: int, n: int) -> np.ndarray:
+    """LDM value of each squared distance 0 .. d2_max (cells^2): ``sqrt(float32(d2)) * float32(1 / n)``, the
+    same float32 operations as computing it per cell.  XLA rewrites the JAX twin's ``/ N`` as ``* (1/N)`` in
+    float32; the same here keeps it bit-equal."""
+    tab = np.sqrt(np.arange(d2_max + 1).astype(F32)) * F32(1.0 / n)
+    tab.setflags(write=False)
+    return tab
+
+
+@lru_cache(maxsize=16)
+def _centres(resolution: int, window_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`cell_centres`, cached read-only (the capsule test reads slices of them)."""
+    cx, cy = cell_centres(resolution, window_m)
+    for a in (cx, cy):
+        a.setflags(write=False)
+    return cx, cy
 
 
 def cell_centres(resolution: int, window_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -100,11 +170,95 @@ def points_to_cells(xy: np.ndarray, resolution: int, window_m: float) -> tuple[n
 
 def rasterise_points(xy: np.ndarray, valid: np.ndarray, resolution: int, window_m: float) -> np.ndarray:
     """(N, N) bool: the cells holding at least one valid point of ``xy`` (M, 2) [m]; ``valid`` (M,) bool."""
-    row, col, inside = points_to_cells(xy, resolution, window_m)
-    keep = np.asarray(valid, bool) & inside
     grid = np.zeros((resolution, resolution), bool)
-    grid[row[keep], col[keep]] = True
+    _points_into(grid, xy, valid, window_m)
     return grid
+
+
+def _points_into(grid: np.ndarray, xy: np.ndarray, valid: np.ndarray, window_m: float) -> None:
+    """Set the cells of ``grid`` (N, N) bool holding a valid point: ``points_to_cells`` on both axes at once."""
+    n = grid.shape[0]
+    # no errstate needed: window_m / 2 - (+-inf or NaN) is +-inf or NaN without a warning, and neither passes
+    f = np.floor((F32(window_m / 2.0) - np.asarray(xy, F32)) / F32(window_m / n))  # (M, 2) row, column
+    ok = (f >= 0) & (f < n)
+    keep = ok[:, 0] & ok[:, 1]
+    keep &= np.asarray(valid, bool)
+    flat = f[:, 0] * F32(n)  # integral floats < N^2: exact
+    np.add(flat, f[:, 1], out=flat, where=keep)  # only where kept: -inf + inf elsewhere would warn
+    grid.reshape(-1)[flat[keep].astype(np.intp)] = True
+
+
+Capsules = tuple[np.ndarray, np.ndarray, float, float, int]  # pos (K, 2) m, vel (K, 2) m/s, t_pred s, radius m, channel
+
+
+def _capsules_into(out: np.ndarray, groups: list[Capsules], window_m: float) -> None:
+    """OR capsules into the channels of ``out`` (C, N, N) bool: per group ``(pos, vel, t_pred_s, radius,
+    channel)`` the cells whose centre lies within ``radius`` of ``p -> p + v t_pred`` (``rasterise_capsules``'s
+    test, the same float32 operations per cell).
+
+    All capsules of all groups go through ONE vectorised evaluation, each over a box of cells around it
+    (its bounding box grown by its radius plus a cell, a margin far above float32 rounding: the cells outside
+    fail the test), every box of the largest box's size (shifted inside the window; the extra cells get the
+    exact test too), and the cells inside are set through their flat index.  numpy's cost here is per call,
+    not per cell, so a fixed ~30 calls for any number of capsules beats ~17 per capsule (or the full window
+    per capsule); capsules whose box misses the window (most of a crowd) are dropped first."""
+    n = out.shape[-1]
+    half, inv_cell = window_m / 2.0, n / window_m
+    a_parts, s_parts, r2, grow, chan = [], [], [], [], []
+    for pos, vel, t_pred_s, radius, ch in groups:
+        a = np.asarray(pos, F32).reshape(-1, 2)
+        a_parts.append(a)
+        s_parts.append(np.asarray(vel, F32).reshape(-1, 2) * F32(t_pred_s))  # (K, 2) segment vectors
+        k = a.shape[0]
+        r2 += [radius] * k
+        grow += [(radius + window_m / n) * inv_cell] * k  # in cells
+        chan += [ch * n * n] * k
+    a = np.concatenate(a_parts) if len(a_parts) > 1 else a_parts[0]
+    s = np.concatenate(s_parts) if len(s_parts) > 1 else s_parts[0]
+    keep, i0s, j0s = [], [], []
+    h = w = 0
+    underflow = False  # a segment too short for float32 s.s > 0 (then t = 0 needs the explicit select)
+    for k, (ax, ay, sx, sy) in enumerate(np.concatenate([a, s], axis=1).tolist()):
+        underflow |= 0.0 < abs(sx) + abs(sy) < 1e-18
+        # rows: centre x_i = half - (i + 1/2) cell lies in [lo - grow, hi + grow] for i in [u - g - 1/2, v + g - 1/2]
+        # with u, v = (half - hi) / cell, (half - lo) / cell; taken one wider at the low end, clamped to [0, n]
+        g = grow[k]
+        u, v = (half - ax) * inv_cell, (half - ax - sx) * inv_cell
+        i0, i1 = (u, v) if u < v else (v, u)
+        u, v = (half - ay) * inv_cell, (half - ay - sy) * inv_cell
+        j0, j1 = (u, v) if u < v else (v, u)
+        i0, i1, j0, j1 = i0 - g - 0.5, i1 + g + 0.5, j0 - g - 0.5, j1 + g + 0.5
+        if not (i0 < n and j0 < n and i1 > 0 and j1 > 0):  # misses the window (or NaN): most of a crowd
+            continue
+        i0, j0 = (0 if i0 <= 0 else math.floor(i0)), (0 if j0 <= 0 else math.floor(j0))
+        i1, j1 = (n if i1 >= n else math.floor(i1)), (n if j1 >= n else math.floor(j1))
+        keep.append(k)
+        i0s.append(i0)
+        j0s.append(j0)
+        h, w = max(h, i1 - i0), max(w, j1 - j0)
+    if not keep:
+        return
+    if len(keep) < a.shape[0]:
+        a, s = a[keep], s[keep]
+    rows = np.array([min(i, n - h) for i in i0s])[:, None] + np.arange(h)  # (K, h) cell rows of each box
+    cols = np.array([min(j, n - w) for j in j0s])[:, None] + np.arange(w)  # (K, w)
+    c = _centres(n, window_m)[1][0]  # (N,) the centres of rows and columns alike
+    dx = (c[rows] - a[:, 0, None])[:, :, None]  # (K, h, 1)
+    dy = (c[cols] - a[:, 1, None])[:, None, :]  # (K, 1, w)
+    sx = s[:, 0, None, None]
+    sy = s[:, 1, None, None]
+    ss = s[:, 0] * s[:, 0] + s[:, 1] * s[:, 1]  # (K,)
+    t = (dx * sx + dy * sy) / np.maximum(ss, F32(1e-12))[:, None, None]
+    np.minimum(np.maximum(t, F32(0.0), out=t), F32(1.0), out=t)  # clip to the segment
+    # a zero-length segment is the disc, t = 0: for s = 0 exactly the lines above already gave t = +-0, and
+    # dx - (+-0) s = dx bit for bit; only a float32 underflow of s.s needs the select
+    if underflow:
+        t = np.where(ss[:, None, None] > 0.0, t, F32(0.0))
+    ex = dx - t * sx
+    ey = dy - t * sy
+    inside = ex * ex + ey * ey <= (np.array([r2[k] for k in keep], F32) ** 2)[:, None, None]  # (K, h, w)
+    flat = np.array([chan[k] for k in keep])[:, None, None] + (rows * n)[:, :, None] + cols[:, None, :]
+    out.reshape(-1)[flat[inside]] = True
 
 
 def rasterise_capsules(
@@ -115,20 +269,12 @@ def rasterise_capsules(
 
     pos (K, 2) [m], vel (K, 2) [m/s] robot frame, valid (K,) bool, t_pred_s [s].  All False where invalid.
     """
-    cx, cy = cell_centres(resolution, window_m)
-    a = np.asarray(pos, F32)
-    s = np.asarray(vel, F32) * F32(t_pred_s)  # (K, 2) segment vector
-    ss = s[:, 0] * s[:, 0] + s[:, 1] * s[:, 1]  # (K,)
-    dx = cx[None] - a[:, 0, None, None]  # (K, N, 1)
-    dy = cy[None] - a[:, 1, None, None]  # (K, 1, N)
-    sx = s[:, 0, None, None]
-    sy = s[:, 1, None, None]
-    t = (dx * sx + dy * sy) / np.maximum(ss, F32(1e-12))[:, None, None]
-    t = np.where(ss[:, None, None] > 0.0, np.clip(t, F32(0.0), F32(1.0)), F32(0.0))  # zero length: the disc
-    ex = dx - t * sx
-    ey = dy - t * sy
-    inside = ex * ex + ey * ey <= F32(radius) ** 2
-    return inside & np.asarray(valid, bool)[:, None, None]
+    pos, vel = np.asarray(pos, F32).reshape(-1, 2), np.asarray(vel, F32).reshape(-1, 2)
+    out = np.zeros((pos.shape[0], resolution, resolution), bool)
+    idx = np.flatnonzero(np.asarray(valid, bool).reshape(-1)).tolist()
+    if idx:
+        _capsules_into(out, [(pos[k], vel[k], t_pred_s, radius, k) for k in idx], window_m)
+    return out
 
 
 def local_maps(
@@ -144,41 +290,49 @@ def local_maps(
     window_m: float = 2.5,
     t_pred_s: float = 1.0,
     person_radius: float = 0.25,
+    ego: tuple[np.ndarray, float, float, int] | None = None,
 ) -> np.ndarray:
     """The three binary local maps (numpy twin of ``maps.local_maps``).
 
     Args (robot frame, m and m/s): hit_xy (n_beams, 2), hit_valid (n_beams,) bool; target_pos, target_vel (2,),
     target_valid bool; others_pos, others_vel (K, 2), others_valid (K,) bool (K may be 0); resolution N;
-    window_m [m]; t_pred_s [s]; person_radius [m].
+    window_m [m]; t_pred_s [s]; person_radius [m]; ego: ``(cmd (2,) m/s rad/s, front_m, mark_m, segments)``
+    adds the ego-motion channel (:func:`ego_motion_map`) as a 4th.
 
     Returns:
-      (3, N, N) bool: obstacles, target capsule, union of the others' capsules.
+      (3, N, N) bool (4 with ``ego``): obstacles, target capsule, union of the others' capsules (, ego motion).
     """
-    out = np.zeros((3, resolution, resolution), bool)
-    out[0] = rasterise_points(hit_xy, hit_valid, resolution, window_m)
-    others_pos = np.asarray(others_pos, F32).reshape(-1, 2)
-    others_vel = np.asarray(others_vel, F32).reshape(-1, 2)
-    others_valid = np.asarray(others_valid, bool).reshape(-1)
+    out = np.zeros((3 if ego is None else 4, resolution, resolution), bool)
+    _points_into(out[0], hit_xy, hit_valid, window_m)
+    groups: list[Capsules] = []
     if bool(target_valid):
-        out[1] = rasterise_capsules(np.asarray(target_pos, F32)[None], np.asarray(target_vel, F32)[None],
-                                    np.ones(1, bool), resolution, window_m, t_pred_s, person_radius)[0]
-    # Cull capsules whose bounding box (segment +- radius, padded by a cell for rounding) misses the window:
-    # they cannot cover a cell centre, and skipping them is most of the cost in a crowd.
-    end = others_pos + others_vel * F32(t_pred_s)
-    reach = F32(window_m / 2.0 + person_radius + window_m / resolution)
-    near = (np.minimum(others_pos, end) <= reach).all(axis=1) & (np.maximum(others_pos, end) >= -reach).all(axis=1)
-    sel = others_valid & near
-    if sel.any():
-        out[2] = rasterise_capsules(others_pos[sel], others_vel[sel], np.ones(int(sel.sum()), bool), resolution,
-                                    window_m, t_pred_s, person_radius).any(axis=0)
+        groups.append((target_pos, target_vel, t_pred_s, person_radius, 1))
+    valid = np.asarray(others_valid, bool).reshape(-1)
+    if valid.all():
+        groups.append((others_pos, others_vel, t_pred_s, person_radius, 2))
+    elif valid.any():
+        groups.append((np.asarray(others_pos, F32).reshape(-1, 2)[valid],
+                       np.asarray(others_vel, F32).reshape(-1, 2)[valid], t_pred_s, person_radius, 2))
+    if ego is not None:
+        groups.append(_ego_capsules(ego[0], t_pred_s, ego[1], ego[2], ego[3], 3))
+    if groups:
+        _capsules_into(out, groups, window_m)
     return out
+
+
+@lru_cache(maxsize=16)
+def _trace_times(t_pred_s: float, segments: int) -> np.ndarray:
+    """(segments + 1,) float32 s: ``linspace(0, t_pred_s, segments + 1)``, cached read-only."""
+    t = np.linspace(0.0, t_pred_s, segments + 1, dtype=F32)
+    t.setflags(write=False)
+    return t
 
 
 def ego_trace_points(cmd: np.ndarray, t_pred_s: float, front_m: float, segments: int) -> np.ndarray:
     """(segments + 1, 2) float32 robot-frame points of the robot's front point over t_pred_s at ``cmd`` =
     (v, omega), the exact arc (numpy twin of ``maps.ego_trace_points`` and ``robot.unicycle_step``)."""
     v, w = F32(cmd[0]), F32(cmd[1])
-    t = np.linspace(0.0, t_pred_s, segments + 1, dtype=F32)
+    t = _trace_times(t_pred_s, segments)
     small = abs(float(w)) < 1e-6  # robot._W_EPS
     th = w * t
     if small:
@@ -192,10 +346,16 @@ def ego_trace_points(cmd: np.ndarray, t_pred_s: float, front_m: float, segments:
 def ego_motion_map(cmd: np.ndarray, resolution: int, window_m: float, t_pred_s: float, front_m: float,
                    mark_m: float, segments: int) -> np.ndarray:
     """(N, N) bool: cells within ``mark_m`` of the ego-motion trace (numpy twin of ``maps.ego_motion_map``)."""
+    out = np.zeros((1, resolution, resolution), bool)
+    _capsules_into(out, [_ego_capsules(cmd, t_pred_s, front_m, mark_m, segments, 0)], window_m)
+    return out[0]
+
+
+def _ego_capsules(cmd: np.ndarray, t_pred_s: float, front_m: float, mark_m: float, segments: int, channel: int
+                  ) -> Capsules:
+    """The ego-motion trace as capsules: one per chord of the arc, radius ``mark_m``."""
     pts = ego_trace_points(np.asarray(cmd, F32), t_pred_s, front_m, segments)
-    vel = (pts[1:] - pts[:-1]) / F32(t_pred_s)
-    return rasterise_capsules(pts[:-1], vel, np.ones(segments, bool), resolution, window_m, t_pred_s,
-                              mark_m).any(axis=0)
+    return pts[:-1], (pts[1:] - pts[:-1]) / F32(t_pred_s), t_pred_s, mark_m, channel
 
 
 def route_segments(start: np.ndarray, start_valid: bool, pts: np.ndarray, valid: np.ndarray, length_m: float
@@ -235,12 +395,12 @@ def route_field(a: np.ndarray, b: np.ndarray, seg_valid: np.ndarray, resolution:
 def ldm(maps: np.ndarray) -> np.ndarray:
     """(C, N, N) bool -> (C, N, N) float32 in [0, sqrt(2)]: EDT / N per channel, empty channel = sqrt(2)."""
     maps = np.asarray(maps, bool)
-    n = maps.shape[-1]
-    out = np.empty(maps.shape, F32)
-    for c in range(maps.shape[0]):
-        if maps[c].any():
-            # XLA rewrites the JAX twin's ``/ N`` as ``* (1/N)`` in float32; the same here keeps it bit-equal.
-            out[c] = distance_transform(maps[c]) * F32(1.0 / n)
-        else:
-            out[c] = _SQRT2
+    c, h, w = maps.shape
+    d2, sel = _edt_stack(maps)
+    tab = _ldm_table((h - 1) ** 2 + (w - 1) ** 2, w)
+    if len(sel) == c:
+        return np.take(tab, d2)
+    out = np.full(maps.shape, _SQRT2, F32)
+    if sel:
+        out[sel] = np.take(tab, d2)
     return out

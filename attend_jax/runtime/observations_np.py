@@ -74,15 +74,11 @@ def scan_points(ranges: np.ndarray, cos_sin: tuple[np.ndarray, np.ndarray] | Non
 
 
 def _maps(inp: ObsInputsNp, resolution: int, p: ObsParams, ego: bool = False) -> np.ndarray:
-    m = maps_np.local_maps(inp.hit_xy, inp.hit_valid, inp.target_pos, inp.target_vel, inp.target_valid,
-                           inp.others_pos, inp.others_vel, inp.others_valid, resolution, p.window_m,
-                           p.t_pred_s, p.person_radius)
-    if not ego:
-        return m
-    cmd = np.zeros(2, F32) if inp.robot_cmd is None else np.asarray(inp.robot_cmd, F32)
-    own = maps_np.ego_motion_map(cmd, resolution, p.window_m, p.t_pred_s, p.ego_front_m, p.ego_mark_m,
-                                 p.ego_segments)
-    return np.concatenate([m, own[None]], axis=0)
+    cmd = (np.zeros(2, F32) if inp.robot_cmd is None else np.asarray(inp.robot_cmd, F32)) if ego else None
+    return maps_np.local_maps(inp.hit_xy, inp.hit_valid, inp.target_pos, inp.target_vel, inp.target_valid,
+                              inp.others_pos, inp.others_vel, inp.others_valid, resolution, p.window_m,
+                              p.t_pred_s, p.person_radius,
+                              ego=None if cmd is None else (cmd, p.ego_front_m, p.ego_mark_m, p.ego_segments))
 
 
 def lm_observation(inp: ObsInputsNp, resolution: int, p: ObsParams = ObsParams(), ego: bool = False) -> np.ndarray:
