@@ -137,8 +137,9 @@ def export_policy(
             "range": _RANGES.get(obs_kind),
             "resolution": cfg.obs.resolution if len(obs_shape) == 3 else None,
             "window_m": cfg.obs.window_m if len(obs_shape) == 3 else None,
-            # s, the horizon of the persons' swept capsules in the map channels (obs.t_pred_s)
-            "t_pred_s": cfg.obs.t_pred_s if obs_kind in ("ldm", "lm") else None,
+            # s, the horizon of the persons' swept capsules in the map channels (obs.t_pred_s; None for a
+            # duck-typed cfg without it: the runtime then keeps its own)
+            "t_pred_s": getattr(cfg.obs, "t_pred_s", None) if obs_kind in ("ldm", "lm") else None,
             # obs.ego_motion: channel 3 is the robot's own motion at the command it executes
             "ego_motion": ({"front_m": cfg.robot.radius, "mark_m": cfg.obs.ego_mark_m,
                             "segments": cfg.obs.ego_segments, "t_pred_s": cfg.obs.t_pred_s}
