@@ -1,7 +1,7 @@
 """Numpy twin of :mod:`attend_jax.obs.maps`: robot-centred local maps, exact EDT and LDM, without JAX.
 
 Same geometry and the same float32 operation order as the JAX module, so the two agree cell for cell
-(``tests/test_runtime_parity.py`` checks it on random scenes for every resolution):
+(``tests/runtime/test_runtime_parity.py`` checks it on random scenes for every resolution):
 
 * window of side ``window_m`` (2.5 m) centred on the robot, aligned with its heading; row 0 = robot front,
   column 0 = robot left; a robot-frame point ``(x, y)`` lands in
@@ -12,14 +12,20 @@ Same geometry and the same float32 operation order as the JAX module, so the two
 * LDM: per channel the exact Euclidean distance (in cells) from each cell centre to the nearest occupied cell,
   divided by N; an empty channel is sqrt(2).
 
+Written for numpy's cost model, which on one observation is per call (~1 us), not per cell: the capsules of
+an observation (target, others, ego trace) are tested in one vectorised pass over boxes around them, and the
+EDT of all channels is one pass.
+
 EDT algorithm (exact, integer arithmetic, different from the JAX one on purpose: the JAX unrolled chains
 of minima do not suit numpy).  The squared distance separates over the two axes,
 ``D^2(i, j) = min_j' (j - j')^2 + g(i, j')^2`` with ``g(i, j')`` the 1-D distance along column ``j'`` to
 its nearest occupied cell.  A column without any occupied cell never wins the minimum, so only the ``M``
 occupied columns are candidates: ``g`` comes from two running max/min accumulations (O(N M)) and the
-minimum is one ``(M, N, N)`` broadcast reduced over its first axis.  The transform is run in whichever
-orientation has fewer occupied lines (the EDT is symmetric under transposition), which keeps ``M`` small
-for walls, persons and capsules.  Measured cost: ``scripts/bench_runtime.py``.
+minimum is an ``(M, N, N)`` broadcast reduced over its first axis, per channel.  A square channel is
+transformed in whichever orientation has fewer occupied lines (the EDT is symmetric under transposition),
+which keeps ``M`` small for walls, persons and capsules.  Integers are int16 up to N = 128 (every squared
+distance fits); the LDM value of each squared distance comes from a table.  Measured cost:
+``scripts/bench_runtime.py``.
 """
 
 from __future__ import annotations
@@ -188,6 +194,19 @@ def _points_into(grid: np.ndarray, xy: np.ndarray, valid: np.ndarray, window_m: 
     grid.reshape(-1)[flat[keep].astype(np.intp)] = True
 
 
+@lru_cache(maxsize=16)
+def _box_tables(resolution: int, window_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """``runs[i, d]`` (N, N) float32: the centre of cell i + d (clamped to the last cell; a box never reads past
+    it), and ``offsets[d, e] = d N + e`` (N, N) intp, the flat offset of a box cell from the box's corner."""
+    c = _centres(resolution, window_m)[1][0]
+    idx = np.arange(resolution)
+    runs = c[np.minimum(idx[:, None] + idx[None, :], resolution - 1)]
+    offsets = idx[:, None] * resolution + idx[None, :]
+    for t in (runs, offsets):
+        t.setflags(write=False)
+    return runs, offsets
+
+
 Capsules = tuple[np.ndarray, np.ndarray, float, float, int]  # pos (K, 2) m, vel (K, 2) m/s, t_pred s, radius m, channel
 
 
@@ -210,7 +229,7 @@ def _capsules_into(out: np.ndarray, groups: list[Capsules], window_m: float) -> 
         a_parts.append(a)
         s_parts.append(np.asarray(vel, F32).reshape(-1, 2) * F32(t_pred_s))  # (K, 2) segment vectors
         k = a.shape[0]
-        r2 += [radius] * k
+        r2 += [F32(radius) ** 2] * k
         grow += [(radius + window_m / n) * inv_cell] * k  # in cells
         chan += [ch * n * n] * k
     a = np.concatenate(a_parts) if len(a_parts) > 1 else a_parts[0]
@@ -240,14 +259,14 @@ def _capsules_into(out: np.ndarray, groups: list[Capsules], window_m: float) -> 
         return
     if len(keep) < a.shape[0]:
         a, s = a[keep], s[keep]
-    rows = np.array([min(i, n - h) for i in i0s])[:, None] + np.arange(h)  # (K, h) cell rows of each box
-    cols = np.array([min(j, n - w) for j in j0s])[:, None] + np.arange(w)  # (K, w)
-    c = _centres(n, window_m)[1][0]  # (N,) the centres of rows and columns alike
-    dx = (c[rows] - a[:, 0, None])[:, :, None]  # (K, h, 1)
-    dy = (c[cols] - a[:, 1, None])[:, None, :]  # (K, 1, w)
+    i0s = [min(i, n - h) for i in i0s]  # every box h x w, inside the window
+    j0s = [min(j, n - w) for j in j0s]
+    runs, offsets = _box_tables(n, window_m)
+    dx = (runs[i0s, :h] - a[:, 0, None])[:, :, None]  # (K, h, 1): the box's row centres - x
+    dy = (runs[j0s, :w] - a[:, 1, None])[:, None, :]  # (K, 1, w)
     sx = s[:, 0, None, None]
     sy = s[:, 1, None, None]
-    ss = s[:, 0] * s[:, 0] + s[:, 1] * s[:, 1]  # (K,)
+    ss = (s * s).sum(axis=1)  # (K,) s_x^2 + s_y^2, the same two-term float32 sum
     t = (dx * sx + dy * sy) / np.maximum(ss, F32(1e-12))[:, None, None]
     np.minimum(np.maximum(t, F32(0.0), out=t), F32(1.0), out=t)  # clip to the segment
     # a zero-length segment is the disc, t = 0: for s = 0 exactly the lines above already gave t = +-0, and
@@ -256,9 +275,9 @@ def _capsules_into(out: np.ndarray, groups: list[Capsules], window_m: float) -> 
         t = np.where(ss[:, None, None] > 0.0, t, F32(0.0))
     ex = dx - t * sx
     ey = dy - t * sy
-    inside = ex * ex + ey * ey <= (np.array([r2[k] for k in keep], F32) ** 2)[:, None, None]  # (K, h, w)
-    flat = np.array([chan[k] for k in keep])[:, None, None] + (rows * n)[:, :, None] + cols[:, None, :]
-    out.reshape(-1)[flat[inside]] = True
+    inside = ex * ex + ey * ey <= np.array([r2[k] for k in keep], F32)[:, None, None]  # (K, h, w)
+    flat = np.array([chan[k] + i * n + j for k, i, j in zip(keep, i0s, j0s, strict=True)])[:, None, None]
+    out.reshape(-1)[(flat + offsets[:h, :w])[inside]] = True
 
 
 def rasterise_capsules(

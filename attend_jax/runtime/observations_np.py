@@ -1,7 +1,7 @@
 """Numpy twin of :mod:`attend_jax.obs.observations`: the four state representations (LDM, LM, LID, OI), no JAX.
 
 Shapes, value ranges and the float32 operation order are those of the JAX builders (see that module's
-table); ``tests/test_runtime_parity.py`` compares them on random scenes.  Everything is robot frame
+table); ``tests/runtime/test_runtime_parity.py`` compares them on random scenes.  Everything is robot frame
 (x forward, y left), metres and m/s.
 """
 
