@@ -7,7 +7,7 @@
 
 Prints one JSON object: ``decision_ms`` (p50 / p99 / max wall-clock per decision), ``decision_cpu_ms`` (the
 thread's CPU time, which preemption by other processes on a shared machine does not inflate), the actor of
-the policy the decisions used timed three ways in one interleaved loop (``numpy_actor_ms``: the runtime's
+the policy the decisions used timed three ways, interleaved (``numpy_actor_ms``: the runtime's
 :class:`~attend_jax.runtime.policy.PolicyRunner`; ``numpy_actor_legacy_ms``: the per-layer numpy actor it
 replaced, kept here only as the baseline; ``onnxruntime_actor_ms``), ``numpy_over_onnxruntime``, the LDM of a
 3-channel map (``ldm_3ch_ms``), which policy the decisions used, ``load_avg_1min`` (how shared the machine
@@ -157,8 +157,9 @@ def blas_threads() -> int | None:
 
 
 def actor_times(policy: PolicyRunner, reps: int) -> dict[str, float | None]:
-    """Median ms per single-observation call of the runtime's actor, the legacy numpy actor and onnxruntime,
-    interleaved call by call so that a change in machine load hits all three alike."""
+    """Median ms per single-observation call of the runtime's actor, the legacy numpy actor and onnxruntime:
+    blocks of 25 back-to-back calls (warm caches, as a tight loop), the three actors' blocks interleaved so
+    that a change in machine load hits all three alike."""
     obs = np.random.default_rng(1).uniform(0, 1.4, policy.input_shape).astype(np.float32)
     arrays = dict(np.load(policy.path / "policy.npz"))
     legacy = legacy_actor(policy.meta, arrays)
@@ -179,12 +180,15 @@ def actor_times(policy: PolicyRunner, reps: int) -> dict[str, float | None]:
     except ImportError:
         pass
     ts: dict[str, list[float]] = {k: [] for k in fns}
-    for _ in range(reps + 20):  # the first 20 rounds warm the caches
+    block = 25
+    for _ in range(max(1, reps // block)):
         for k, fn in fns.items():
-            a = time.perf_counter()
-            fn()
-            ts[k].append(time.perf_counter() - a)
-    out: dict[str, float | None] = {k: float(np.median(v[20:]) * 1e3) for k, v in ts.items()}
+            fn()  # back in the caches after the other actors' block
+            for _ in range(block):
+                a = time.perf_counter()
+                fn()
+                ts[k].append(time.perf_counter() - a)
+    out: dict[str, float | None] = {k: float(np.median(v) * 1e3) for k, v in ts.items()}
     out.setdefault("onnxruntime_actor_ms", None)
     return out
 
