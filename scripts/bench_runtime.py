@@ -2,7 +2,7 @@
 
     taskset -c 0 python scripts/bench_runtime.py --json                        # the shipped set, policies/
     taskset -c 0 python scripts/bench_runtime.py --json --policy-dir policies/walk
-    python scripts/bench_runtime.py --json --random-policy                     # conv_small, random weights, N = 50
+    python scripts/bench_runtime.py --json --random-policy                     # conv_small32, random weights, N = 50
     python scripts/bench_runtime.py --json --legacy-actor                      # decisions with the old numpy actor
 
 Prints one JSON object: ``decision_ms`` (p50 / p99 / max wall-clock per decision), ``decision_cpu_ms`` (the
@@ -16,9 +16,9 @@ was), ``cpus`` (the affinity mask's size) and ``blas_threads`` (threadpoolctl's 
 One core: the BLAS / OpenMP thread counts are set to 1 before numpy loads, onnxruntime runs with one intra-
 and one inter-op thread; pin the process with ``taskset -c 0`` (OpenBLAS then starts one thread anyway).
 ``--policy-dir`` (default: the repository's ``policies``, the per-state set the docs use) is read by
-``AttendantRuntime.load``.  ``--random-policy`` instead exports a policy with the default learner architecture
-(``conv_small``: 2x2 average pool, 5x5 / stride-5 patch conv with 32 filters, dense 256, dense 2) and random
-weights through the production exporter; latency does not depend on the weights.  The scene is an indoor
+``AttendantRuntime.load``.  ``--random-policy`` instead exports a ``conv_small32``-shaped policy (2x2 average
+pool, 5x5 / stride-5 patch conv with 32 filters, dense 256, dense 2; the shipped ones are ``conv_small``, 16
+filters) with random weights through the production exporter; latency does not depend on the weights.  The scene is an indoor
 corridor (walls 1.2 m left and right, one 6 m ahead) with the target walking beside the robot and five other
 people; the target and the others move every step, so every decision rebuilds the maps.  No JAX is imported.
 """
@@ -55,7 +55,7 @@ N_BEAMS = 720
 DEFAULT_POLICIES = REPO / "policies"  # the per-state set the docs use (walk, sit, talk)
 
 
-def conv_small_policy(out: Path, resolution: int, seed: int = 0) -> None:
+def random_policy(out: Path, resolution: int, seed: int = 0) -> None:
     """Export a random-weight policy shaped like networks.NETWORKS['conv_small32'] (numpy only)."""
     spec = SimpleNamespace(trunk=({"kind": "pool", "factor": 2},
                                   {"kind": "conv", "features": 32, "kernel": 5, "stride": 5},
@@ -67,7 +67,7 @@ def conv_small_policy(out: Path, resolution: int, seed: int = 0) -> None:
         "hidden": {"kernel": rng.normal(0, 0.05, (side * side * 32, 256)), "bias": np.zeros(256)},
         "out": {"kernel": rng.normal(0, 0.1, (256, 2)), "bias": np.zeros(2)},
     }}
-    cfg = SimpleNamespace(train=SimpleNamespace(network="conv_small"),
+    cfg = SimpleNamespace(train=SimpleNamespace(network="conv_small32"),
                           obs=SimpleNamespace(resolution=resolution, window_m=2.5, t_pred_s=1.0),
                           robot=SimpleNamespace(v_max=1.2, w_max=np.pi / 2), env=SimpleNamespace(user_state="walk"))
     export_policy(out, spec, params, cfg, (3, resolution, resolution), "ldm")
@@ -197,7 +197,7 @@ def bench(policy_dir: Path | None, resolution: int, steps: int, actor_reps: int,
     with tempfile.TemporaryDirectory() as tmp:
         if policy_dir is None:
             policy_dir = Path(tmp)
-            conv_small_policy(policy_dir / "walk", resolution)
+            random_policy(policy_dir / "walk", resolution)
         try:
             rt = AttendantRuntime.load(policy_dir)
         except (ValueError, KeyError) as e:  # a malformed policy.json / policy.npz
@@ -265,7 +265,7 @@ def main() -> None:
     ap.add_argument("--policy-dir", type=Path, default=DEFAULT_POLICIES,
                     help="exported policies, DIR/<state>/policy.json (default: the repository's policies/)")
     ap.add_argument("--random-policy", action="store_true",
-                    help="instead of --policy-dir: a conv_small-shaped policy with random weights")
+                    help="instead of --policy-dir: a conv_small32-shaped policy with random weights")
     ap.add_argument("--resolution", type=int, default=50, help="map resolution of the --random-policy")
     ap.add_argument("--legacy-actor", action="store_true", help="decisions with the legacy numpy actor (baseline)")
     ap.add_argument("--steps", type=int, default=2000)
