@@ -237,7 +237,7 @@ def _capsules_into(out: np.ndarray, groups: list[Capsules], window_m: float) -> 
     keep, i0s, j0s = [], [], []
     h = w = 0
     underflow = False  # a segment too short for float32 s.s > 0 (then t = 0 needs the explicit select)
-    for k, (ax, ay, sx, sy) in enumerate(np.concatenate([a, s], axis=1).tolist()):
+    for k, ((ax, ay), (sx, sy)) in enumerate(zip(a.tolist(), s.tolist(), strict=True)):
         underflow |= 0.0 < abs(sx) + abs(sy) < 1e-18
         # rows: centre x_i = half - (i + 1/2) cell lies in [lo - grow, hi + grow] for i in [u - g - 1/2, v + g - 1/2]
         # with u, v = (half - hi) / cell, (half - lo) / cell; taken one wider at the low end, clamped to [0, n]
