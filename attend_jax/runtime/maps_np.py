@@ -239,8 +239,9 @@ def _capsules_into(out: np.ndarray, groups: list[Capsules], window_m: float) -> 
     underflow = False  # a segment too short for float32 s.s > 0 (then t = 0 needs the explicit select)
     for k, ((ax, ay), (sx, sy)) in enumerate(zip(a.tolist(), s.tolist(), strict=True)):
         underflow |= 0.0 < abs(sx) + abs(sy) < 1e-18
-        # rows: centre x_i = half - (i + 1/2) cell lies in [lo - grow, hi + grow] for i in [u - g - 1/2, v + g - 1/2]
-        # with u, v = (half - hi) / cell, (half - lo) / cell; taken one wider at the low end, clamped to [0, n]
+        # row i's centre half - (i + 1/2) cell is within g cells of the segment's x extent for i in
+        # [lo - g - 1/2, hi + g - 1/2], lo / hi the smaller / larger of (half - x) / cell at its two ends:
+        # rows floor(lo - g - 1/2) (one wider) .. floor(hi + g + 1/2) (exclusive), clamped to [0, n]; columns alike
         g = grow[k]
         u, v = (half - ax) * inv_cell, (half - ax - sx) * inv_cell
         i0, i1 = (u, v) if u < v else (v, u)
