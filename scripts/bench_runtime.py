@@ -44,9 +44,8 @@ from typing import Any  # noqa: E402
 import numpy as np  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
 
-from attend_jax.cli import run_cli  # noqa: E402
+from attend_jax.cli.common import run_cli  # noqa: E402
 from attend_jax.config import ConfigError  # noqa: E402
 from attend_jax.policy_io.format import export_policy  # noqa: E402
 from attend_jax.runtime import AttendantRuntime, PolicyRunner, maps_np  # noqa: E402
