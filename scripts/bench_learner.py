@@ -31,12 +31,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from stub_env import make_stub_factory  # noqa: E402
 
 from attend_jax.agents.ddpg import losses, replay  # noqa: E402
+from attend_jax.agents.ddpg.learner import make_learner  # noqa: E402
 from attend_jax.agents.networks import DEFAULT_NETWORK  # noqa: E402
-from attend_jax.agents.ddpg.train import make_learner  # noqa: E402
 from attend_jax.config import load_config  # noqa: E402
-from stub_env import make_stub_factory  # noqa: E402
 
 
 def _time(fn, n: int) -> float:

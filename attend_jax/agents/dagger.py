@@ -35,7 +35,7 @@ import numpy as np
 import optax
 
 from attend_jax.agents.ddpg import replay
-from attend_jax.agents.ddpg.train import TrainError, check_expert, env_keys
+from attend_jax.agents.ddpg.learner import TrainError, check_expert, env_keys
 from attend_jax.agents.networks import Actor, get_spec
 from attend_jax.config import save_config
 from attend_jax.eval import rollout as ev

@@ -12,7 +12,7 @@ import pytest
 from stub_env import StubParams, make_stub_factory
 
 from attend_jax.agents.ddpg import losses, replay
-from attend_jax.agents.ddpg.train import make_learner
+from attend_jax.agents.ddpg.learner import make_learner
 from attend_jax.config import load_config
 
 

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from attend_jax.agents.ddpg import losses
-from attend_jax.agents.ddpg.train import TrainError, _default_factory, make_chunk_runner, make_learner
+from attend_jax.agents.ddpg.learner import TrainError, _default_factory, make_chunk_runner, make_learner
 from attend_jax.eval import rollout as ev
 
 STATIC_FLOAT_TRAIN = ("updates_per_step",)  # train floats that set program structure, not traced
