@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # stub_env lives beside the tests
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
