@@ -26,16 +26,15 @@ import sys
 import time
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # stub_env lives beside the tests
 
-# the tests' stub env (tests/stub_env.py) is a benchmark baseline from a source checkout, not part of the package
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
 from stub_env import make_stub_factory  # noqa: E402
 
 from attend_jax.agents.ddpg import losses, replay  # noqa: E402
-from attend_jax.agents.ddpg.train import make_learner  # noqa: E402
+from attend_jax.agents.ddpg.learner import make_learner  # noqa: E402
 from attend_jax.agents.networks import DEFAULT_NETWORK  # noqa: E402
 from attend_jax.config import load_config  # noqa: E402
 
