@@ -1,0 +1,203 @@
+"""DAgger (Ross, Gordon & Bagnell 2011): imitate a privileged non-learned attendant from the observation alone.
+
+The teacher is the env's ``expert_action`` (``train.expert``, default here ``dwa``: :mod:`attend_jax.control.dwa`),
+which sees the true people state and the map; the student is the DDPG actor network (same architecture,
+same export, so ``scripts/evaluate.py`` and the numpy runtime run it unchanged) and sees only its
+observation (e.g. the LDM).  Each iteration:
+
+1. roll out ``n_envs`` training envs (the training world, auto-reset) for ``rollout_steps`` steps; at every
+   step each env is driven by the teacher with probability ``beta`` and by the student otherwise
+   (``beta = beta0 * beta_decay ** iteration``), and the teacher's action is recorded as the label of the
+   visited observation either way: the student's own mistakes get labelled;
+2. add the (observation, label) pairs to an aggregated dataset (a device ring of ``dataset_size``
+   observations in the replay's compact uint8 form);
+3. take ``updates_per_iter`` Adam steps of the mean squared error between the student's action and the label
+   on uniform minibatches of ``train.batch_size``;
+4. evaluate the deterministic student on ``eval.train_trials`` cases of the test world (the learner's
+   in-training evaluation, same cases) and keep the best student.
+
+The result is exported as ``policy.npz`` + ``policy.json`` (``best/`` holds the best evaluated one), and
+``log.jsonl`` has one line per iteration.  A DAgger student can also initialise DDPG
+(``train.init_actor``) so that the RL fine-tune starts from a policy that attends.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from attend_jax.agents.ddpg import replay
+from attend_jax.agents.ddpg.learner import TrainError, check_expert, env_keys
+from attend_jax.agents.networks import Actor, get_spec
+from attend_jax.config import save_config
+from attend_jax.eval import rollout as ev
+from attend_jax.policy_io.format import export_policy
+
+
+@dataclass(frozen=True)
+class DaggerSettings:
+    """DAgger knobs (the rest comes from the config's ``train`` section: n_envs, batch_size, actor_lr,
+    network, seed, expert; ``eval.train_trials``)."""
+
+    iterations: int = 30  # DAgger iterations
+    rollout_steps: int = 64  # vmapped env steps per iteration (x n_envs transitions)
+    updates_per_iter: int = 400  # Adam steps per iteration
+    dataset_size: int = 200_000  # observations kept (FIFO ring) [samples]
+    beta0: float = 1.0  # probability the teacher drives, first iteration
+    beta_decay: float = 0.85  # per iteration
+    lr: float = 1.0e-3  # Adam learning rate of the student
+    # what the student imitates: "" = the teacher's own action (train.expert); "dwa_goal" = the DWA's goal
+    # velocity, which a memoryless student can infer from its observation (see attend_jax.control.dwa)
+    label: str = ""
+
+    def check(self) -> None:
+        for name in ("iterations", "rollout_steps", "updates_per_iter", "dataset_size"):
+            if getattr(self, name) < 1:
+                raise TrainError(f"dagger {name} must be >= 1, got {getattr(self, name)}")
+        if not 0.0 <= self.beta0 <= 1.0 or not 0.0 <= self.beta_decay <= 1.0:
+            raise TrainError(f"dagger beta0 and beta_decay must lie in [0, 1], got {self.beta0}, {self.beta_decay}")
+        if self.label:
+            check_expert(self.label, "dagger label")
+        if self.lr <= 0:
+            raise TrainError(f"dagger lr must be > 0, got {self.lr}")
+
+
+def train_dagger(cfg: Any, out_dir: str | Path, settings: DaggerSettings = DaggerSettings(),
+                 progress: bool = True) -> dict[str, Any]:
+    from attend_jax.env.env import make_env
+
+    settings.check()
+    tc = cfg.train
+    check_expert(tc.expert, "train.expert")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    env, params = make_env(cfg)
+    eval_env, eval_params = make_env(ev.eval_config(cfg), cfg.env.test_world)
+    shape = tuple(env.observation_shape)
+    kind = env.obs_kind
+    try:
+        spec = get_spec(tc.network, shape)
+    except ValueError as e:
+        raise TrainError(str(e)) from None
+    actor = Actor(spec, env.action_size)
+    e, t_roll, cap = tc.n_envs, settings.rollout_steps, settings.dataset_size
+    if e * t_roll > cap:
+        raise TrainError(f"dagger dataset_size={cap} is smaller than one iteration's {e * t_roll} samples")
+    opt = optax.adam(settings.lr)
+
+    key = jax.random.key(tc.seed)
+    k_init, k_reset, key = jax.random.split(key, 3)
+    actor_p = actor.init(k_init, jnp.zeros((1, *shape), jnp.float32))
+    opt_state = opt.init(actor_p)
+    obs0, st0 = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(
+        env_keys(jax.random.key_data(k_reset), e), params)
+    data_obs = jnp.zeros((cap, *shape), replay.storage_dtype(kind))
+    data_lab = jnp.zeros((cap, env.action_size), jnp.float32)
+
+    def expert(s: Any, kind: str = tc.expert) -> jax.Array:
+        return jax.vmap(lambda si: env.expert_action(si, params, kind))(s)
+
+    @jax.jit
+    def rollout(actor_p: Any, obs: jax.Array, st: Any, key: jax.Array, beta: jax.Array) -> tuple:
+        def body(c: tuple, k: jax.Array) -> tuple:
+            obs, st = c
+            k_mix, k_env = jax.random.split(k)
+            a_exp = expert(st)
+            lab = expert(st, settings.label) if settings.label and settings.label != tc.expert else a_exp
+            a_stu = actor.apply(actor_p, obs)
+            use_exp = jax.random.uniform(k_mix, (e,)) < beta
+            act = jnp.where(use_exp[:, None], a_exp, a_stu)
+            nobs, nst, _, term, trunc, info = env.step_batch(env_keys(jax.random.key_data(k_env), e), st, act,
+                                                             params)
+            rec = {"obs": replay.quantise(obs, kind), "label": lab, "done": term | trunc,
+                   **{o: info[o] & (term | trunc) for o in ("success", "collision", "lost")}}
+            return (nobs, nst), rec
+
+        (obs, st), rec = jax.lax.scan(body, (obs, st), jax.random.split(key, t_roll))
+        return obs, st, rec
+
+    @jax.jit
+    def insert(data_obs: jax.Array, data_lab: jax.Array, new_obs: jax.Array, new_lab: jax.Array,
+               ptr: jax.Array) -> tuple:
+        n = new_obs.shape[0]
+        idx = (ptr + jnp.arange(n)) % cap
+        return data_obs.at[idx].set(new_obs), data_lab.at[idx].set(new_lab)
+
+    def loss_fn(p: Any, obs: jax.Array, lab: jax.Array) -> jax.Array:
+        return jnp.mean(jnp.sum((actor.apply(p, obs) - lab) ** 2, axis=-1))
+
+    @jax.jit
+    def fit(actor_p: Any, opt_state: Any, data_obs: jax.Array, data_lab: jax.Array, count: jax.Array,
+            key: jax.Array) -> tuple:
+        def body(c: tuple, k: jax.Array) -> tuple:
+            p, o = c
+            idx = jax.random.randint(k, (tc.batch_size,), 0, count)
+            obs = replay.dequantise(data_obs[idx], kind)
+            loss, g = jax.value_and_grad(loss_fn)(p, obs, data_lab[idx])
+            upd, o = opt.update(g, o, p)
+            return (optax.apply_updates(p, upd), o), loss
+
+        (actor_p, opt_state), losses = jax.lax.scan(body, (actor_p, opt_state),
+                                                    jax.random.split(key, settings.updates_per_iter))
+        return actor_p, opt_state, jnp.mean(losses)
+
+    eval_fn = jax.jit(lambda p: ev.rollout_cases(eval_env, eval_params, actor.apply, p,
+                                                 ev.training_case_ids(cfg),
+                                                 ev.episode_step_limit(eval_env, cfg)))
+
+    log = (out / "log.jsonl").open("w")
+    # the whole run config (loadable with load_config: obs, robot, ... as trained) and the DAgger knobs
+    save_config(cfg, out / "config.yaml")
+    (out / "dagger.json").write_text(json.dumps(settings.__dict__, indent=1, default=str))
+    obs, st = obs0, st0
+    ptr, count = 0, 0
+    best, best_p = -1.0, actor_p
+    t0 = time.perf_counter()
+    env_steps = 0
+    for it in range(settings.iterations):
+        beta = settings.beta0 * settings.beta_decay ** it
+        key, k_roll, k_fit = jax.random.split(key, 3)
+        t_a = time.perf_counter()
+        obs, st, rec = rollout(actor_p, obs, st, k_roll, jnp.float32(beta))
+        flat_obs = rec["obs"].reshape((-1, *shape))
+        flat_lab = rec["label"].reshape((-1, env.action_size))
+        data_obs, data_lab = insert(data_obs, data_lab, flat_obs, flat_lab, jnp.int32(ptr))
+        n = flat_obs.shape[0]
+        ptr, count, env_steps = (ptr + n) % cap, min(count + n, cap), env_steps + n
+        t_b = time.perf_counter()
+        actor_p, opt_state, loss = fit(actor_p, opt_state, data_obs, data_lab, jnp.int32(count), k_fit)
+        loss = float(loss)
+        t_c = time.perf_counter()
+        summ = ev.summarise(jax.device_get(eval_fn(actor_p)))
+        t_d = time.perf_counter()
+        eps = float(np.sum(np.asarray(rec["done"])))
+        line = {
+            "iteration": it, "beta": beta, "env_steps": env_steps, "dataset": count, "bc_loss": loss,
+            "wall_s": t_d - t0, "rollout_s": t_b - t_a, "fit_s": t_c - t_b, "eval_s": t_d - t_c,
+            "train/episodes": eps,
+            **{f"train/{o}_rate": float(np.sum(np.asarray(rec[o]))) / max(eps, 1.0)
+               for o in ("success", "collision", "lost")},
+            **{f"eval/{k}": v for k, v in summ.items()},
+        }
+        log.write(json.dumps(line) + "\n")
+        log.flush()
+        if progress:
+            print(f"it {it:3d} beta {beta:.2f} steps {env_steps} loss {loss:.4f} eval success "
+                  f"{summ['success_rate']:.3f} coll {summ['collision_rate']:.3f} lost {summ['lost_rate']:.3f} "
+                  f"return {summ['return']:.1f} ({t_d - t0:.0f} s)", flush=True)
+        score = summ["success_rate"] - 0.5 * summ["collision_rate"]
+        if score > best:
+            best, best_p = score, jax.device_get(actor_p)
+            export_policy(out / "best", spec, best_p, cfg, shape, kind)
+    log.close()
+    export_policy(out, spec, jax.device_get(actor_p), cfg, shape, kind)
+    return {"iterations": settings.iterations, "env_steps": env_steps, "wall_s": time.perf_counter() - t0,
+            "final_eval": line, "best_score": best, "out_dir": str(out)}

@@ -1,0 +1,1 @@
+"""Hand-written DDPG in Flax: ``networks`` (actor/critic), ``losses``, ``replay``, ``train``."""

@@ -1,0 +1,85 @@
+"""The 500-case evaluation protocol (paper Sec. V) for an exported policy or a baseline.
+
+    python scripts/evaluate.py --policy out/walk --trials 500 --json
+    python scripts/evaluate.py --policy geometric --world configs/worlds/env2.yaml --trials 500 --json
+
+Case i = seed i, all cases vmapped, one episode each (definitions: attend_jax/eval/protocol.py).  ``--policy``
+is an exported-policy directory (policy.json + policy.npz) or a baseline name: ``geometric`` (the
+non-learned attendant of attend_jax/control/geometric.py), ``geometric_smooth`` (the same, rate-limited to the
+reward's acceleration thresholds) or ``dwa`` (the predictive, acceleration-limited attendant of
+attend_jax/control/dwa.py, the learner's teacher).  The config is ``--config``, else configs/<policy's user state>.yaml,
+else configs/walk.yaml; ``--scenario`` overrides its user state; the world defaults to the config's
+env.test_world (env2).  Prints the case list's version, then the report (a table, or JSON with --json);
+compile and run times go to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from attend_jax.cli.common import add_protocol_args, run_cli
+
+
+def _fmt(x: object) -> str:
+    return "-" if x is None else f"{x:.3f}" if isinstance(x, float) else str(x)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--policy", default="geometric", help="exported-policy dir, 'geometric', 'geometric_smooth' or 'dwa'")
+    add_protocol_args(ap, trials=500)
+    ap.add_argument("--chunk", type=int, default=50, help="steps per scan chunk between all-done checks")
+    ap.add_argument("--backend", default=None, choices=["kinematic", "mjx"],
+                    help="physics backend (default: the config's sim.backend); same cases on both")
+    ap.add_argument("--stress", default="", choices=["", "fast-users"],
+                    help="a stress list reported apart: fast-users = users at 1.1-1.5 m/s (its own case list)")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+
+    def go() -> None:
+        from attend_jax.config import ConfigError
+        from attend_jax.eval.protocol import evaluate, protocol_config, training_dynamics_differences
+
+        if args.trials < 1:
+            raise ConfigError(f"--trials: must be >= 1, got {args.trials}")
+        sets = tuple(args.set) + ((f"sim.backend={args.backend}",) if args.backend else ())
+        cfg = protocol_config(args.policy, args.config, args.scenario, sets, stress=args.stress)
+        diff = training_dynamics_differences(args.policy, cfg)
+        if diff:  # not an error: a policy may be tested under other dynamics on purpose
+            print(f"note: {args.policy} was trained with {', '.join(diff)}; pass --set section.key=value to "
+                  "evaluate under its training dynamics", file=sys.stderr)
+        report, timing = evaluate(args.policy, cfg, world=args.world, trials=args.trials,
+                                  max_steps=args.max_steps, chunk=args.chunk, stress=args.stress)
+        print(f"compile {timing['compile_s']:.1f} s, run {timing['run_s']:.1f} s", file=sys.stderr)
+        if args.json:
+            print(json.dumps(report, indent=2))
+            return
+        print(f"case list: {report['case_list_version']}")
+        r = report["avg_reward"]
+        rows = [
+            ("policy / scenario / world", f"{report['policy']} / {report['scenario']} / {report['world']}"),
+            ("avg duration of goal episodes [s]", report["avg_duration_s"]),
+            ("avg duration of all episodes [s]", report["avg_duration_all_s"]),
+            ("trial / goal / collision / lost", f"{report['trials']} / {report['goal']} / {report['collision']} / "
+             f"{report['lost']}"),
+            ("time limit / collision+lost / unfinished",
+             f"{report['time_limit']} / {report['collision_and_lost']} / {report['unfinished']}"),
+            ("reward total", r["total"]), ("  relative position", r["relative_position"]),
+            ("  trans. acc.", r["trans_acc"]), ("  rot. acc.", r["rot_acc"]), ("  heading", r["heading"]),
+            ("  episode end", r["episode_end"]),
+            ("min dist to others [m] (mean of episode min)", report["min_dist_others_m"]["mean_of_episode_min"]),
+            ("personal-space intrusions / min", report["intrusions_per_min"]),
+            ("time in preferred zone", report["preferred_zone_frac"]),
+            ("mean |jerk| v [m/s^3] / omega [rad/s^3]",
+             f"{report['mean_abs_jerk']['linear_m_s3']:.2f} / {report['mean_abs_jerk']['angular_rad_s3']:.2f}"),
+        ]
+        for name, val in rows:
+            print(f"{name:46s} {_fmt(val)}")
+
+    run_cli(go)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Non-learned attendants: the geometric (proportional) one and the predictive DWA."""

@@ -1,0 +1,1 @@
+"""Real pedestrian data: the ETH / UCY obsmat loader and its download command."""

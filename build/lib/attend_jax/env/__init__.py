@@ -1,0 +1,1 @@
+"""The functional environment (one auto-reset) and its brax ``Env`` adapter."""
