@@ -2,6 +2,7 @@
 
     python scripts/evaluate.py --policy out/walk --trials 500 --json
     python scripts/evaluate.py --policy geometric --world configs/worlds/env2.yaml --trials 500 --json
+    python scripts/evaluate.py --policy dwa --crowd-replay ../shared/data/eth_ucy/zara01 --trials 100 --json
 
 Case i = seed i, all cases vmapped, one episode each (definitions: attend_jax/eval/protocol.py).  ``--policy``
 is an exported-policy directory (policy.json + policy.npz) or a baseline name: ``geometric`` (the
@@ -9,7 +10,9 @@ non-learned attendant of attend_jax/control/geometric.py), ``geometric_smooth`` 
 reward's acceleration thresholds) or ``dwa`` (the predictive, acceleration-limited attendant of
 attend_jax/control/dwa.py, the learner's teacher).  The config is ``--config``, else configs/<policy's user state>.yaml,
 else configs/walk.yaml; ``--scenario`` overrides its user state; the world defaults to the config's
-env.test_world (env2).  Prints the case list's version, then the report (a table, or JSON with --json);
+env.test_world (env2).  ``--crowd-replay DIR`` replays a real ETH/UCY scene (an obsmat.txt folder) as the other
+people (attend_jax/sim/replay.py): in the scene's open world (its bounding box plus a margin, routes through its
+busiest area) unless ``--world`` is given.  Prints the case list's version, then the report (a table, or JSON with --json);
 compile and run times go to stderr.
 """
 
@@ -38,6 +41,8 @@ def main() -> None:
                     help="physics backend (default: the config's sim.backend); same cases on both")
     ap.add_argument("--stress", default="", choices=["", "fast-users"],
                     help="a stress list reported apart: fast-users = users at 1.1-1.5 m/s (its own case list)")
+    ap.add_argument("--crowd-replay", default=None, metavar="DIR",
+                    help="replay an ETH/UCY scene folder (obsmat.txt) as the crowd; without --world in its open world")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
@@ -48,13 +53,15 @@ def main() -> None:
         if args.trials < 1:
             raise ConfigError(f"--trials: must be >= 1, got {args.trials}")
         sets = tuple(args.set) + ((f"sim.backend={args.backend}",) if args.backend else ())
-        cfg = protocol_config(args.policy, args.config, args.scenario, sets, stress=args.stress)
+        cfg = protocol_config(args.policy, args.config, args.scenario, sets, stress=args.stress,
+                              crowd_replay=args.crowd_replay, world=args.world)
         diff = training_dynamics_differences(args.policy, cfg)
         if diff:  # not an error: a policy may be tested under other dynamics on purpose
             print(f"note: {args.policy} was trained with {', '.join(diff)}; pass --set section.key=value to "
                   "evaluate under its training dynamics", file=sys.stderr)
         report, timing = evaluate(args.policy, cfg, world=args.world, trials=args.trials,
-                                  max_steps=args.max_steps, chunk=args.chunk, stress=args.stress)
+                                  max_steps=args.max_steps, chunk=args.chunk, stress=args.stress,
+                                  crowd_replay=args.crowd_replay)
         print(f"compile {timing['compile_s']:.1f} s, run {timing['run_s']:.1f} s", file=sys.stderr)
         if args.json:
             print(json.dumps(report, indent=2))
@@ -62,7 +69,8 @@ def main() -> None:
         print(f"case list: {report['case_list_version']}")
         r = report["avg_reward"]
         rows = [
-            ("policy / scenario / world", f"{report['policy']} / {report['scenario']} / {report['world']}"),
+            ("policy / scenario / world", f"{report['policy']} / {report['scenario']} / {report['world']}"
+             + (f" (crowd replayed from {report['crowd_replay']})" if report["crowd_replay"] else "")),
             ("avg duration of goal episodes [s]", report["avg_duration_s"]),
             ("avg duration of all episodes [s]", report["avg_duration_all_s"]),
             ("trial / goal / collision / lost", f"{report['trials']} / {report['goal']} / {report['collision']} / "

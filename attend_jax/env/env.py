@@ -242,12 +242,17 @@ def make_params(cfg: Config, world: World) -> EnvParams:
     return EnvParams(physics=physics, reward=rewards.RewardParams.from_config(cfg.reward))
 
 
-def make_env(cfg: Config, world: str | None = None) -> tuple[AttendEnv, EnvParams]:
+def make_env(cfg: Config, world: str | None = None, crowd: Any = None) -> tuple[AttendEnv, EnvParams]:
     """Build the env and its params from a config; ``world`` overrides ``cfg.env.world`` (e.g. the test
-    world).  Raises ConfigError / WorldError (one line) on bad input."""
+    world).  ``crowd``: an :class:`attend_jax.sim.replay.Crowd` whose recorded people replace the simulated
+    crowd; without ``world`` the world is the scene's open world.  Raises ConfigError / WorldError (one line)
+    on bad input."""
     check_config(cfg)
-    path = resolve_world(world or cfg.env.world)
-    w = load_world(path)
+    if crowd is not None and world is None:
+        path, w = crowd.obsmat, crowd.world
+    else:
+        path = resolve_world(world or cfg.env.world)
+        w = load_world(path)
     if cfg.env.user_state in ("sit",) and not w.chairs:
         raise WorldError(f"{path}: env.user_state 'sit' needs at least one chair")
     if cfg.env.user_state in ("talk",) and not w.talk_spots:
@@ -263,4 +268,9 @@ def make_env(cfg: Config, world: str | None = None) -> tuple[AttendEnv, EnvParam
 
         mjx_backend = MJXBackend(w, MJXRobotSpec(person_radius=cfg.people.radius), robot_cfg=cfg.robot,
                                  max_people=cfg.env.max_people, sizes=world_sizes(cfg), dt=cfg.env.dt)
-    return AttendEnv(EnvStatic.from_config(cfg), w, mjx_backend, dwa=cfg.dwa), make_params(cfg, w)
+    static, params = EnvStatic.from_config(cfg), make_params(cfg, w)
+    if crowd is not None:  # the recorded people as padded lanes of people slots (attend_jax.sim.replay)
+        from attend_jax.sim.replay import attach
+
+        static, params = attach(crowd, cfg, static, params, w)
+    return AttendEnv(static, w, mjx_backend, dwa=cfg.dwa), params

@@ -9,6 +9,9 @@ that shapes an episode (``env`` without the world paths, ``robot``, ``lidar``, `
 ``perception``).  The observation, reward weights and training settings are not part of it: they change
 what a policy sees or how it is scored, not the episodes.  The target follows the route the scenario draws
 (:func:`attend_jax.sim.scenarios.build_plan`); the world's ``designated_route`` is not used by the env.
+A replayed crowd (``crowd_replay``, :mod:`attend_jax.sim.replay`) tags the list ``replay-<scene>`` and adds the
+recording's bytes and the replay settings to the hash; in the scene's open world the scene's ``obsmat.txt``
+stands in for the world file.
 
 **Episodes.** All cases run at once (vmapped, one ``lax.scan`` per chunk of steps inside a
 ``lax.while_loop`` that stops when every case has ended or after ``max_steps``).  Each case runs ONE
@@ -67,6 +70,7 @@ from attend_jax.eval.metrics import (
 from attend_jax.eval.rollout import OUTCOMES, case_step_keys, episode_step_limit
 from attend_jax.paths import resolve_path
 from attend_jax.policy_io.load import check_against_numpy, exported_actor
+from attend_jax.sim.replay import load_crowd
 from attend_jax.sim.scenarios import PH_WALK
 from attend_jax.sim.step import collision_kind, target_in_window
 from attend_jax.sim.types import EnvState
@@ -242,18 +246,22 @@ STRESS_LISTS: dict[str, tuple[str, ...]] = {
 
 
 def protocol_config(policy: str, config: str | None = None, scenario: str | None = None,
-                    overrides: tuple[str, ...] = (), stress: str = "") -> Config:
+                    overrides: tuple[str, ...] = (), stress: str = "", crowd_replay: str | None = None,
+                    world: str | None = None) -> Config:
     """The config of a protocol run.  Config file: ``config``, else ``configs/<policy.json user_state>.yaml``
     for an exported policy, else ``configs/walk.yaml``; ``scenario`` overrides ``env.user_state``.  An
     exported policy sets ``obs.kind`` / ``obs.resolution`` / ``obs.window_m`` / ``obs.t_pred_s`` /
     ``obs.ego_motion`` / ``obs.route_hint`` and the controller's ``robot.acc_v_max`` / ``acc_w_max`` (``action.acc_limits``) from
     its policy.json; the geometric attendant, which ignores the observation, gets ``obs.kind=lid`` (the
     cheapest; observations do not change the episodes).  ``stress`` names one of :data:`STRESS_LISTS`, whose
-    overrides come before ``overrides``."""
+    overrides come before ``overrides``.  ``crowd_replay``: a scene folder replayed as the crowd
+    (:mod:`attend_jax.sim.replay`); ``env.max_people`` is raised to the slots it needs unless ``overrides`` set
+    it, and without ``world`` (the scene's open world) each case draws its route (``env.designated_route=false``)."""
     if stress and stress not in STRESS_LISTS:
         raise ConfigError(f"--stress {stress!r}: not a stress list (have: {', '.join(STRESS_LISTS)})")
     # docs/MODEL.md "Evaluation protocol": the target walks the world's designated route
-    sets = ["env.designated_route=true", *(STRESS_LISTS[stress] if stress else ()), *overrides]
+    drawn = crowd_replay is not None and world is None
+    sets = [f"env.designated_route={str(not drawn).lower()}", *(STRESS_LISTS[stress] if stress else ()), *overrides]
     if policy in BASELINES:
         sets.append("obs.kind=lid")
         default = "configs/walk.yaml"
@@ -284,7 +292,11 @@ def protocol_config(policy: str, config: str | None = None, scenario: str | None
     cfg_path = resolve_path(config or default)
     if scenario:
         sets.append(f"env.user_state={scenario}")
-    return load_config(cfg_path, sets)
+    cfg = load_config(cfg_path, sets)
+    if crowd_replay is not None and not any(s.startswith("env.max_people=") for s in overrides):
+        need = load_crowd(crowd_replay).slots_needed(cfg.env.dt, cfg.env.user_state)
+        cfg = load_config(cfg_path, [*sets, f"env.max_people={need}"]) if need > cfg.env.max_people else cfg
+    return cfg
 
 
 #: episode fields that training and the protocol set differently by design (the worlds and the route)
@@ -334,10 +346,14 @@ class Protocol:
     a test can run the same program on hand-made reset states."""
 
     def __init__(self, policy: str, cfg: Config, world: str | None = None, max_steps: int | None = None,
-                 chunk: int = 50, mp: MetricParams = DEFAULT_METRICS) -> None:
+                 chunk: int = 50, mp: MetricParams = DEFAULT_METRICS, crowd_replay: str | None = None) -> None:
         self.policy, self.cfg, self.mp = policy, cfg, mp
-        self.world_path = str(world or cfg.env.test_world)
-        self.env, self.params = make_env(cfg, world=self.world_path)
+        #: the replayed crowd (``crowd_replay``, a scene folder); without ``world`` its open world, whose case
+        #: list hashes the scene's obsmat.txt in place of a world file
+        self.crowd = None if crowd_replay is None else load_crowd(crowd_replay)
+        drawn = self.crowd is not None and world is None
+        self.world_path = str(self.crowd.obsmat if drawn else (world or cfg.env.test_world))
+        self.env, self.params = make_env(cfg, world=None if drawn else self.world_path, crowd=self.crowd)
         self.max_steps = episode_step_limit(self.env, cfg) if max_steps is None else int(max_steps)
         #: the batched policy the protocol runs (attend_jax.eval.trajectories replays cases with it)
         self.batch_policy = batch_policy = batch_policy_for(policy, self.env, self.params)
@@ -375,10 +391,13 @@ class Protocol:
         """The JSON report: identification, case-list version (tagged with the stress list's name, if any) and
         :func:`summarise_protocol`."""
         trials = int(np.asarray(per_case["length"]).size)
+        c = self.crowd
+        tag = "-".join(t for t in (stress, c.tag if c else "") if t)
         return {
             "policy": self.policy, "scenario": self.cfg.env.user_state, "world": self.env.world.name,
-            "stress": stress or None,
-            "case_list_version": case_list_version(self.cfg, self.world_path, trials, tag=stress),
+            "stress": stress or None, "crowd_replay": c.name if c else None,
+            "case_list_version": case_list_version(self.cfg, self.world_path, trials, tag=tag,
+                                                   extra=c.fingerprint() if c else b""),
             "backend": self.cfg.sim.backend,
             "max_steps": self.max_steps, **summarise_protocol(per_case, float(self.cfg.env.dt)),
         }
@@ -389,23 +408,24 @@ _PROTOCOLS: dict[tuple, Protocol] = {}
 
 
 def get_protocol(policy: str, cfg: Config, world: str | None = None, max_steps: int | None = None,
-                 chunk: int = 50, mp: MetricParams = DEFAULT_METRICS) -> Protocol:
+                 chunk: int = 50, mp: MetricParams = DEFAULT_METRICS, crowd_replay: str | None = None) -> Protocol:
     """The :class:`Protocol` for these arguments, built once per process."""
-    key = (policy, cfg, str(world or cfg.env.test_world), max_steps, int(chunk), mp)
+    key = (policy, cfg, str(world or cfg.env.test_world), max_steps, int(chunk), mp, str(crowd_replay))
     if key not in _PROTOCOLS:
-        _PROTOCOLS[key] = Protocol(policy, cfg, world, max_steps, chunk, mp)
+        _PROTOCOLS[key] = Protocol(policy, cfg, world, max_steps, chunk, mp, crowd_replay)
     return _PROTOCOLS[key]
 
 
 def evaluate(policy: str, cfg: Config, world: str | None = None, trials: int = 500,
-             max_steps: int | None = None, chunk: int = 50, mp: MetricParams = DEFAULT_METRICS, stress: str = ""
-             ) -> tuple[dict[str, Any], dict[str, float]]:
+             max_steps: int | None = None, chunk: int = 50, mp: MetricParams = DEFAULT_METRICS, stress: str = "",
+             crowd_replay: str | None = None) -> tuple[dict[str, Any], dict[str, float]]:
     """Run the protocol on cases 0..trials-1: ``policy`` is a name in :data:`BASELINES` or an
     exported-policy directory; ``world`` defaults to ``cfg.env.test_world`` (env2).  ``max_steps`` (default:
     the episode limit) cuts episodes short (for tests; cut cases count as ``unfinished``).  Returns
     (report, timing [s]: ``compile_s`` (0 when this process already compiled it), ``run_s``).  ``stress``: the
-    name of the stress list ``cfg`` was built with (:func:`protocol_config`), for the report."""
-    proto = get_protocol(policy, cfg, world, max_steps, chunk, mp)
+    name of the stress list ``cfg`` was built with (:func:`protocol_config`), for the report.  ``crowd_replay``:
+    a scene folder whose recorded people are the crowd (the same as given to :func:`protocol_config`)."""
+    proto = get_protocol(policy, cfg, world, max_steps, chunk, mp, crowd_replay)
     c0 = proto.compile_s
     t0 = time.perf_counter()
     per_case = proto.run(*proto.reset(jnp.arange(trials, dtype=jnp.int32)))

@@ -47,6 +47,9 @@ class EnvStatic:
     reward_by_state: bool = False  # reward.by_true_state: the reward set follows the target's true state
     backward_max_mps: float | None = None  # m/s, people.backward_max_mps (None = no cap)
     target_backward_max_mps: float | None = None  # m/s, people.target_backward_max_mps (None = no cap)
+    #: lanes of a replayed real crowd (attend_jax.sim.replay.attach; 0 = the simulated crowd, the default program)
+    replay_lanes: int = 0
+    replay_start_candidates: int = 16  # start times drawn per case of a replay (ReplayConfig.start_candidates)
 
     @classmethod
     def from_config(cls, cfg: Config) -> EnvStatic:

@@ -33,6 +33,7 @@ SPAWN_CLEAR_M = 2.0  # m, crowd spawn points keep this far from the robot and ta
 N_CANDIDATES = 8  # rejection-sampling candidates per spawned person
 GROUP_SPACING = (0.7, 1.5)  # m, neighbour distance in talking groups
 MODE_WALK, MODE_STAND, MODE_TALK, MODE_TARGET = 0, 1, 2, 3
+MODE_REPLAY = 4  # follows a recorded track (attend_jax.sim.replay); no intent, no social force of its own
 
 
 def _pick(key: jax.Array, mask: jax.Array, shape: tuple = ()) -> jax.Array:

@@ -43,7 +43,7 @@ from flax import struct
 from attend_jax.sensing import lidar
 from attend_jax.sensing.perception import Detections, PerceptionParams, detect, init_tracks
 from attend_jax.sim import people as crowd
-from attend_jax.sim import scenarios
+from attend_jax.sim import replay, scenarios
 from attend_jax.sim.params import EnvStatic, SimParams
 from attend_jax.sim.robot import RobotParams, to_body_frame, unicycle_step, wrap_angle
 from attend_jax.sim.social_force import SocialForceParams, integrate_people, social_force
@@ -65,6 +65,8 @@ class PhysicsParams:
     robot: RobotParams
     social: SocialForceParams
     perception: PerceptionParams
+    #: the lanes of a replayed real crowd (attend_jax.sim.replay.ReplayArrays); None without one
+    replay: object = None
 
 
 @struct.dataclass
@@ -226,6 +228,8 @@ def reset_physics(key: jax.Array, p: PhysicsParams, static: EnvStatic, mjx_backe
         pos=ppl.pos.at[0].set(t_pos), yaw=ppl.yaw.at[0].set(heading), active=ppl.active.at[0].set(True),
         desired_speed=ppl.desired_speed.at[0].set(t_speed), face_yaw=ppl.face_yaw.at[0].set(heading),
     )
+    if static.replay_lanes:  # static: the other people are a recorded crowd at this case's start time
+        ppl = replay.start(jax.random.fold_in(k_crowd, 1), ppl, p.replay, static, jnp.stack([t_pos, r_xy]))
     tracks = init_tracks(static.max_people)
     mjx_data = None
     if use_mjx:
@@ -251,6 +255,8 @@ def people_step(people: PeopleState, target: TargetState, discs: jax.Array, robo
     ppl, gdir = crowd.walker_intent(people, w, sp)
     tdir, t_walks = scenarios.target_intent(target, ppl.pos[0], sp)
     gdir = gdir.at[0].set(tdir)
+    if static.replay_lanes:  # static: replayed people head where they walk (what the others' social force reads)
+        gdir = replay.steer(ppl, gdir)
     slot0 = jnp.arange(static.max_people) == 0
     moving = (ppl.mode == crowd.MODE_WALK) | (slot0 & t_walks)
     desired = jnp.where(moving, ppl.desired_speed, 0.0)
@@ -275,6 +281,8 @@ def people_step(people: PeopleState, target: TargetState, discs: jax.Array, robo
         pos = jnp.where(clamp[:, None], ppl.pos + vel * sp.dt, pos)
     ppl = ppl.replace(pos=pos, vel=vel)
     ppl = ppl.replace(yaw=crowd.update_yaw(ppl, held0))
+    if static.replay_lanes:  # static: replayed people move to their next recorded sample, whatever the forces
+        ppl = replay.advance(ppl, p.replay, static)
     target, ppl = scenarios.target_update(target, ppl, sp, static)
     return ppl, target
 

@@ -57,11 +57,14 @@ class PeopleState:
     seat_height: jax.Array  # (P,) float32 seated height [m]
     desired_speed: jax.Array  # (P,) float32 preferred walking speed [m/s]
     active: jax.Array  # (P,) bool
-    mode: jax.Array  # (P,) int32 0 walker on a route, 1 standing, 2 talking group, 3 target (scenario)
+    mode: jax.Array  # (P,) int32 0 walker on a route, 1 standing, 2 talking group, 3 target (scenario), 4 replayed
     route: jax.Array  # (P,) int32 route followed by walkers
     wp_idx: jax.Array  # (P,) int32 index of the next waypoint
     wp_dir: jax.Array  # (P,) int32 +1 / -1 direction along the route (walkers turn round at the ends)
     face_yaw: jax.Array  # (P,) float32 orientation held while not walking [rad]
+    #: () int32 step of the replayed tracks the replayed slots are at (attend_jax.sim.replay); None (an empty
+    #: pytree) without a crowd replay
+    replay_t: object = None
 
 
 @struct.dataclass
