@@ -2,7 +2,7 @@
 
     python scripts/evaluate.py --policy out/walk --trials 500 --json
     python scripts/evaluate.py --policy geometric --world configs/worlds/env2.yaml --trials 500 --json
-    python scripts/evaluate.py --policy dwa --crowd-replay ../shared/data/eth_ucy/zara01 --trials 100 --json
+    python scripts/evaluate.py --policy dwa --crowd-replay DATA/zara01 --trials 100 --json
 
 Case i = seed i, all cases vmapped, one episode each (definitions: attend_jax/eval/protocol.py).  ``--policy``
 is an exported-policy directory (policy.json + policy.npz) or a baseline name: ``geometric`` (the
@@ -10,9 +10,10 @@ non-learned attendant of attend_jax/control/geometric.py), ``geometric_smooth`` 
 reward's acceleration thresholds) or ``dwa`` (the predictive, acceleration-limited attendant of
 attend_jax/control/dwa.py, the learner's teacher).  The config is ``--config``, else configs/<policy's user state>.yaml,
 else configs/walk.yaml; ``--scenario`` overrides its user state; the world defaults to the config's
-env.test_world (env2).  ``--crowd-replay DIR`` replays a real ETH/UCY scene (an obsmat.txt folder) as the other
-people (attend_jax/sim/replay.py): in the scene's open world (its bounding box plus a margin, routes through its
-busiest area) unless ``--world`` is given.  Prints the case list's version, then the report (a table, or JSON with --json);
+env.test_world (env2).  ``--crowd-replay DIR`` replays a real ETH/UCY scene (a folder with its obsmat.txt,
+e.g. DATA/zara01 of the ETH/UCY data) as the other people (attend_jax/sim/replay.py), in the scene's open
+world (its bounding box plus a margin, routes through its busiest area) unless ``--world`` is given.
+Prints the case list's version, then the report (a table, or JSON with --json);
 compile and run times go to stderr.
 """
 

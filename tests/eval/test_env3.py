@@ -65,6 +65,10 @@ def test_env3_has_a_narrow_corridor_on_the_designated_route(env3):
     assert max(widths) == pytest.approx(2.4, abs=1e-6)  # the corridor's walls are 2.4 m apart
 
 
+def _cross(u: np.ndarray, v: np.ndarray) -> float:
+    return float(u[0] * v[1] - u[1] * v[0])
+
+
 def _doorways(world) -> list[tuple[np.ndarray, np.ndarray]]:
     """Gaps of 0.9-2 m between the ends of two collinear wall segments: (jamb a, jamb b)."""
     out = []
@@ -72,8 +76,7 @@ def _doorways(world) -> list[tuple[np.ndarray, np.ndarray]]:
     for i, s in enumerate(segs):
         for t in segs[i + 1:]:
             u = (s[2:] - s[:2]) / np.linalg.norm(s[2:] - s[:2])
-            cross = lambda v: u[0] * v[1] - u[1] * v[0]  # noqa: E731
-            if abs(cross(t[:2] - s[:2])) > 1e-9 or abs(cross(t[2:] - s[:2])) > 1e-9:
+            if abs(_cross(u, t[:2] - s[:2])) > 1e-9 or abs(_cross(u, t[2:] - s[:2])) > 1e-9:
                 continue  # not on one line
             for a in (s[:2], s[2:]):
                 for b in (t[:2], t[2:]):

@@ -5,6 +5,8 @@ real ETH/UCY scenes when the data folder is present."""
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -218,10 +220,19 @@ def test_malformed_obsmat(tmp_path):
         load_crowd(tmp_path / "nothing")
 
 
-ROOT = ethucy.find_root()
+def _data_root() -> Path | None:
+    """The ETH/UCY folder: ``$ATTEND_ETH_UCY``, else ``shared/data/eth_ucy`` beside the repository or beside one of
+    its parent folders (a git worktree), else None."""
+    env = os.environ.get("ATTEND_ETH_UCY")
+    cands = [Path(env)] if env else []
+    cands += [p / "shared" / "data" / "eth_ucy" for p in Path(__file__).resolve().parents[2:]]
+    return next((c for c in cands if all((c / s / "obsmat.txt").is_file() for s in ethucy.SCENES)), None)
 
 
-@pytest.mark.skipif(ROOT is None, reason="ETH/UCY data folder absent (../shared/data/eth_ucy or $ATTEND_ETH_UCY)")
+ROOT = _data_root()
+
+
+@pytest.mark.skipif(ROOT is None, reason="ETH/UCY data absent ($ATTEND_ETH_UCY, or shared/data/eth_ucy beside the repo)")
 @pytest.mark.parametrize("scene", ethucy.SCENES)
 def test_real_scenes_load(scene):
     crowd = load_crowd(ROOT / scene)
