@@ -20,6 +20,10 @@ CASE_LIST_FORMAT = "cases-v3"
 #: config sections whose fields shape an episode (hashed into the case-list version)
 EPISODE_SECTIONS = ("env", "robot", "lidar", "people", "scenario", "perception")
 
+#: (section, field) -> default of the episode fields added after cases-v3 was published: hashed only when set
+#: away from the default, so the published case lists keep their names
+LATER_FIELDS: dict[tuple[str, str], object] = {}
+
 
 def case_list_version(cfg: Config, world_path: str | Path, trials: int, tag: str = "", extra: bytes = b"") -> str:
     """``cases-v3[-<tag>]-<scenario>-n<trials>-<10 hex>``: the hash covers the world file's bytes, the scenario,
@@ -28,6 +32,9 @@ def case_list_version(cfg: Config, world_path: str | Path, trials: int, tag: str
     d = asdict(cfg)
     fields = {s: d[s] for s in EPISODE_SECTIONS}
     fields["env"] = {k: v for k, v in fields["env"].items() if k not in ("world", "test_world")}
+    for (sec, key), default in LATER_FIELDS.items():
+        if fields[sec].get(key, default) == default:
+            fields[sec].pop(key, None)
     h = hashlib.sha256()
     h.update(CASE_LIST_FORMAT.encode())
     h.update(resolve_world(str(world_path)).read_bytes())
