@@ -1,20 +1,24 @@
-"""Benchmark the exact EDT (attend_jax.obs.maps.distance_transform) against scipy, and the full LDM observation.
+"""Benchmark the exact EDT: the native FFI kernel against the pure-JAX transform (attend_jax.obs.edt), and scipy.
 
     python scripts/bench_edt.py [--batch 4096] [--n 50] [--reps 5] [--json]
 
-Prints ``edt_maps_per_s`` (one N x N channel per map, jit(vmap) over --batch maps, steady state, after
-block_until_ready; best of --reps), ``edt_old_maps_per_s`` (the previous all-int16 transform,
-``maps._edt_separable_full``, timed interleaved with the new one in the same process because the machine is
-shared) and ``edt_speedup`` (median over the --reps interleaved pairs of old time / new time),
-``edt_cpu_speedup`` (ratio of the best process CPU times, less sensitive to the other
-engineers' load than wall time), ``scipy_edt_maps_per_s`` (scipy.ndimage.distance_transform_edt, one map at a time),
-``compile_s`` (first call of the jitted EDT), and for context ``ldm_obs_envs_per_s`` / ``ldm_obs_compile_s``:
-local_maps + ldm of one env (720 hits, target, 11 others) vmapped over --batch envs.
+Every figure is steady state (after a warm-up call, ``jax.block_until_ready``), best of ``--reps``, with the
+two implementations timed in interleaved rounds on the same inputs because the machine is shared; compile
+(trace + XLA compile) is reported apart, per implementation, in ``compile_s``.  Workloads:
 
-glibc serves allocations above its mmap threshold (at most 32 MiB by default) with fresh pages, so every
-call page-faults its whole output (40 MB of float32 at B = 4096, N = 50): run with
-``MALLOC_MMAP_THRESHOLD_=4294967296 MALLOC_TRIM_THRESHOLD_=4294967296`` to measure the kernels
-themselves; ``malloc_mmap_threshold`` in the output records which setting was used.
+* ``maps``: ``edt.distance_transform`` jit(vmap) over ``--batch`` maps, per mask set: ``random_2pct`` (N x N,
+  2 % occupied, as ``scripts/bench_obs.py``), ``random_20pct``, ``env_like`` (the three channels of
+  ``maps.local_maps`` for --batch / 3 synthetic scenes: 720 LIDAR hits at 0.3-3 m, a target and 11 others,
+  30 % of them valid), ``lines`` (one full row or column per map, the strategies' worst cases);
+* ``ldm_obs``: ``maps.ldm(maps.local_maps(...))`` of one env vmapped over --batch envs (the LDM observation
+  without the simulation).
+
+Per implementation: ``maps_per_s`` / ``envs_per_s`` (wall) and ``cpu_ms`` (process CPU time of one call,
+both threads), and ``speedup`` / ``cpu_speedup`` = jax / ffi time.  ``scipy_edt_maps_per_s``:
+``scipy.ndimage.distance_transform_edt`` one map at a time (random_2pct).  Without the native kernel only
+``jax`` is timed and ``ffi_unavailable`` says why.  glibc page-faults every call's fresh output above its
+mmap threshold (40 MB of float32 at B = 4096, N = 50); ``MALLOC_MMAP_THRESHOLD_=4294967296`` measures the
+kernels alone, and ``malloc_mmap_threshold`` records the setting.
 """
 
 from __future__ import annotations
@@ -24,93 +28,127 @@ import json
 import os
 import sys
 import time
+from pathlib import Path
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-from scipy import ndimage
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from attend_jax.obs.maps import _edt_separable_full, distance_transform, ldm, local_maps
+from attend_jax.cli import run_cli  # noqa: E402
 
 
-def _time(fn, args, reps: int) -> tuple[float, float]:
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    compile_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        jax.block_until_ready(fn(*args))
-    return compile_s, (time.perf_counter() - t0) / max(reps, 1)
+def _scene_args(rng, batch: int):
+    """Synthetic inputs of ``maps.local_maps`` for ``batch`` envs."""
+    import jax.numpy as jnp
+    import numpy as np
 
-
-def run(batch: int = 4096, n: int = 50, reps: int = 5) -> dict:
-    rng = np.random.default_rng(0)
-    masks = rng.random((batch, n, n)) < 0.02
-    edt = jax.jit(jax.vmap(distance_transform))
-    edt_old = jax.jit(jax.vmap(_edt_separable_full))
-    m_dev = jnp.asarray(masks)
-    compile_s, _ = _time(edt, (m_dev,), 0)
-    old_compile_s, _ = _time(edt_old, (m_dev,), 0)
-    new_t, old_t, new_cpu, old_cpu = [], [], [], []
-    for _ in range(reps):  # interleaved: both see the same background load
-        for fn, wall, cpu in ((edt_old, old_t, old_cpu), (edt, new_t, new_cpu)):
-            c0 = time.process_time()
-            wall.append(_time(fn, (m_dev,), 1)[1])
-            cpu.append((time.process_time() - c0) / 2.0)  # _time ran fn twice (warm call + timed call)
-    step_s, old_step_s = min(new_t), min(old_t)
-    speedup = float(np.median(np.asarray(old_t) / np.asarray(new_t)))
-    cpu_speedup = float(min(old_cpu) / min(new_cpu))
-    n_sc = 200
-    t0 = time.perf_counter()
-    for k in range(n_sc):
-        ndimage.distance_transform_edt(~masks[k])
-    scipy_rate = n_sc / (time.perf_counter() - t0)
-
-    nb, k_all = 720, 11
+    nb, k = 720, 11
     ang = 2 * np.pi * np.arange(nb) / nb
     rr = rng.uniform(0.3, 3.0, (batch, nb))
     hits = np.stack([rr * np.cos(ang), rr * np.sin(ang)], -1).astype(np.float32)
-    args = (
+    f32 = jnp.float32
+    return (
         jnp.asarray(hits), jnp.ones((batch, nb), bool),
-        jnp.asarray(rng.uniform(-1, 1, (batch, 2)), jnp.float32), jnp.asarray(rng.uniform(-1, 1, (batch, 2)), jnp.float32),
+        jnp.asarray(rng.uniform(-1, 1, (batch, 2)), f32), jnp.asarray(rng.uniform(-1, 1, (batch, 2)), f32),
         jnp.ones((batch,), bool),
-        jnp.asarray(rng.uniform(-2, 2, (batch, k_all, 2)), jnp.float32),
-        jnp.asarray(rng.uniform(-1, 1, (batch, k_all, 2)), jnp.float32), jnp.ones((batch, k_all), bool),
+        jnp.asarray(rng.uniform(-2, 2, (batch, k, 2)), f32), jnp.asarray(rng.uniform(-1, 1, (batch, k, 2)), f32),
+        jnp.asarray(rng.random((batch, k)) < 0.3),
     )
-    obs = jax.jit(jax.vmap(lambda *a: ldm(local_maps(*a, n, 2.5, 1.0, 0.25))))
-    obs_compile_s, obs_step_s = _time(obs, args, reps)
-    return {
-        "edt_maps_per_s": batch / step_s,
-        "edt_old_maps_per_s": batch / old_step_s,
-        "edt_speedup": speedup,
-        "edt_cpu_s_per_batch": min(new_cpu),
-        "edt_old_cpu_s_per_batch": min(old_cpu),
-        "edt_cpu_speedup": cpu_speedup,
-        "malloc_mmap_threshold": os.environ.get("MALLOC_MMAP_THRESHOLD_", "glibc default"),
-        "edt_old_compile_s": old_compile_s,
-        "scipy_edt_maps_per_s": scipy_rate,
-        "compile_s": compile_s,
-        "ldm_obs_envs_per_s": batch / obs_step_s,
-        "ldm_obs_compile_s": obs_compile_s,
-        "batch": batch,
-        "n": n,
-        "backend": jax.default_backend(),
+
+
+def _interleaved(fns: dict, args: tuple, reps: int) -> dict:
+    """{name: (best wall s, best CPU s)} over ``reps`` interleaved rounds (each fn warmed up first)."""
+    import jax
+
+    for fn in fns.values():
+        jax.block_until_ready(fn(*args))
+    best = {k: [float("inf"), float("inf")] for k in fns}
+    for _ in range(reps):
+        for k, fn in fns.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            jax.block_until_ready(fn(*args))
+            best[k][0] = min(best[k][0], time.perf_counter() - t0)
+            best[k][1] = min(best[k][1], time.process_time() - c0)
+    return best
+
+
+def _summary(best: dict, count: int, unit: str) -> dict:
+    out = {k: {f"{unit}_per_s": round(count / w, 1), "cpu_ms": round(c * 1e3, 2)} for k, (w, c) in best.items()}
+    if "ffi" in best:
+        out["speedup"] = round(best["jax"][0] / best["ffi"][0], 3)
+        out["cpu_speedup"] = round(best["jax"][1] / best["ffi"][1], 3)
+    return out
+
+
+def run(batch: int = 4096, n: int = 50, reps: int = 5) -> dict:
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+    from scipy import ndimage
+
+    from attend_jax.obs import edt, edt_ffi, maps
+
+    impls = ["jax", "ffi"] if edt_ffi.available() else ["jax"]
+    rng = np.random.default_rng(0)
+    scenes = _scene_args(rng, batch)
+    local = jax.jit(jax.vmap(lambda *a: maps.local_maps(*a, n, 2.5, 1.0, 0.25)))
+    lines = np.zeros((batch, n, n), bool)
+    for b, at in enumerate(rng.integers(n, size=batch)):  # even maps one full row, odd maps one full column
+        lines[b, at, :] = b % 2 == 0
+        lines[b, :, at] |= b % 2 == 1
+    mask_sets = {
+        "random_2pct": rng.random((batch, n, n)) < 0.02,
+        "random_20pct": rng.random((batch, n, n)) < 0.2,
+        "env_like": np.asarray(local(*(a[: -(-batch // 3)] for a in scenes))).reshape(-1, n, n)[:batch],
+        "lines": lines,
     }
+    out: dict = {"maps": {}, "compile_s": {}}
+    edt_fns = {}
+    for impl in impls:
+        t0 = time.perf_counter()
+        edt_fns[impl] = jax.jit(jax.vmap(lambda m, i=impl: edt.distance_transform(m, i))).lower(
+            jnp.asarray(mask_sets["random_2pct"])).compile()
+        out["compile_s"][impl] = round(time.perf_counter() - t0, 2)
+    for name, masks in mask_sets.items():
+        m = jnp.asarray(masks)
+        out["maps"][name] = _summary(_interleaved(edt_fns, (m,), reps), batch, "maps")
+    obs_fns = {}
+    for impl in impls:
+        t0 = time.perf_counter()
+        obs_fns[impl] = jax.jit(jax.vmap(
+            lambda *a, i=impl: maps.ldm(maps.local_maps(*a, n, 2.5, 1.0, 0.25), i))).lower(*scenes).compile()
+        out["compile_s"][f"ldm_obs_{impl}"] = round(time.perf_counter() - t0, 2)
+    out["ldm_obs"] = _summary(_interleaved(obs_fns, scenes, reps), batch, "envs")
+    masks = mask_sets["random_2pct"]
+    t0 = time.perf_counter()
+    for k in range(200):
+        ndimage.distance_transform_edt(~masks[k])
+    out["scipy_edt_maps_per_s"] = round(200 / (time.perf_counter() - t0), 1)
+    if "ffi" not in impls:
+        out["ffi_unavailable"] = edt_ffi.unavailable_reason()
+    out.update({
+        "batch": batch, "n": n, "reps": reps, "backend": jax.default_backend(),
+        "malloc_mmap_threshold": os.environ.get("MALLOC_MMAP_THRESHOLD_", "glibc default"),
+    })
+    return out
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batch", type=int, default=4096)
     ap.add_argument("--n", type=int, default=50)
     ap.add_argument("--reps", type=int, default=5)
-    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--json", action="store_true", help="print only the JSON object (one line)")
     args = ap.parse_args(argv)
-    res = run(args.batch, args.n, args.reps)
-    if args.json:
-        print(json.dumps(res))
-    else:
-        for k, v in res.items():
-            print(f"{k:24s} {v:.4g}" if isinstance(v, float) else f"{k:24s} {v}")
+
+    def go() -> None:
+        from attend_jax.config import ConfigError
+
+        for flag, v in (("--batch", args.batch), ("--n", args.n), ("--reps", args.reps)):
+            if v < 1:
+                raise ConfigError(f"{flag}: must be >= 1, got {v}")
+        res = run(args.batch, args.n, args.reps)
+        print(json.dumps(res) if args.json else json.dumps(res, indent=2))
+
+    run_cli(go)
 
 
 if __name__ == "__main__":

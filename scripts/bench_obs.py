@@ -1,39 +1,50 @@
 """Benchmark the full env step (simulation + observation + reward, auto-reset) per state representation.
 
     python scripts/bench_obs.py --json [--kinds ldm,lm,lid,oi] [--sizes 1024,4096] [--steps 10] [--repeats 2]
+                                       [--edt auto,jax]
 
 For every ``--kinds`` x ``--sizes`` pair: a jitted ``lax.fori_loop`` of ``--steps`` calls of
 ``env.step_batch`` (resets only the envs that finished) with uniform random actions in [-1, 1]^2, the env
 states and the observations carried and donated (carrying the observation keeps XLA from dropping it as
 dead code, as a collector that feeds it to the actor would).  ``env_steps_per_s`` = B * steps / best
-steady-state call (after a warm-up call, ``jax.block_until_ready``); ``compile_s`` is the first call of the
-first pair (trace + compile + one run of ``--steps``), ``compile_s_by_kind`` every pair's first call.
-The env params are passed traced, as the trainer does; a kind that cannot trace them (a Python float
-taken of a traced param) falls back to params closed over as constants and is listed in
+steady-state call (after a warm-up call, ``jax.block_until_ready``).  ``compile_s_by_kind`` is each pair's
+trace + XLA compile alone (``jit(...).lower(...).compile()``), ``first_call_s_by_kind`` its first
+execution (page faults, thread start), both outside the steady-state figure; ``compile_s`` is the first
+pair's compile.  The env params are passed traced, as the trainer does; a kind that cannot trace them (a
+Python float taken of a traced param) falls back to params closed over as constants and is listed in
 ``params_as_constants``.  ``done_fraction``: the fraction of env steps that ended an episode (each one
 pays a reset inside the step).
 
-EDT: ``edt_maps_per_s`` = ``attend_jax.obs.maps.distance_transform`` jit(vmap) over 4096 random N x N masks
-(2 % occupied), steady state; ``scipy_edt_maps_per_s`` = ``scipy.ndimage.distance_transform_edt`` one map
-at a time.  Initial states come from one jitted batched reset at the largest size (the physics state does
-not depend on the observation kind), sliced for the smaller sizes.
+EDT implementations (``--edt``, the ``ATTEND_EDT`` switch of ``attend_jax/obs/edt.py``): the first one
+gives the headline figures (``edt_impl`` says what ``auto`` resolved to: ``ffi`` = the native kernel,
+``jax`` = pure JAX when the native kernel is not built); the kind ``ldm`` is also run with each other one,
+compiled under that setting and timed in interleaved rounds with the headline program on the same states,
+so both see the same background load: ``ldm_by_edt`` = ``{impl: {B: {env_steps_per_s, compile_s}}}``,
+``ldm_edt_speedup`` = headline / each other impl's rate.  The other kinds have no EDT.
 
-Measured (shared 2-core CPU, load ~6-8, N = 50, 10 steps x 2 repeats; env steps/s at B = 1024 / 4096):
-ldm 3126 / 3521, lm 10788 / 3778 (rerun alone: 13496 / 13347; one call hit a load spike), lid
-19673 / 16381, oi 1530 / 1610 (params closed over, see above); 4 % of steps end an episode under random
-actions; compile 40-80 s per pair; EDT 57k maps/s vs scipy 4.7k maps/s.
+EDT alone: ``edt_maps_per_s_by_impl`` = ``attend_jax.obs.edt.distance_transform`` jit(vmap) over 4096
+random N x N masks (2 % occupied), steady state, per implementation (interleaved), ``edt_compile_s_by_impl``
+their compile; ``scipy_edt_maps_per_s`` = ``scipy.ndimage.distance_transform_edt`` one map at a time.
+Initial states come from one jitted batched reset at the largest size (the physics state does not depend on
+the observation kind), sliced for the smaller sizes.
+
+Measured: ``attend_jax/obs/edt.py`` quotes the LDM figures of both EDT paths from one run.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import resource
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from attend_jax.cli import run_cli  # noqa: E402
 
 
 def _make_rollout(env, steps: int):
@@ -66,8 +77,35 @@ def _head(tree, b: int):
     return jax.tree.map(lambda x: jnp.copy(x[:b]), tree)
 
 
+@contextlib.contextmanager
+def _edt_setting(impl: str):
+    """``ATTEND_EDT=impl`` while a program is traced (the EDT switch is read at trace time)."""
+    from attend_jax.obs.edt import ENV_VAR
+
+    old = os.environ.get(ENV_VAR)
+    os.environ[ENV_VAR] = impl
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(ENV_VAR, None)
+        else:
+            os.environ[ENV_VAR] = old
+
+
+def _compile(fn, args, donate: tuple[int, ...], impl: str):
+    """(compiled, seconds): ``jax.jit(fn)`` traced and compiled for ``args`` under ``ATTEND_EDT=impl``."""
+    import jax
+
+    t0 = time.perf_counter()
+    with _edt_setting(impl):
+        compiled = jax.jit(fn, donate_argnums=donate).lower(*args).compile()
+    return compiled, time.perf_counter() - t0
+
+
 def bench_env(
-    config: str, kinds: list[str], sizes: list[int], steps: int, repeats: int, resolution: int, seed: int = 0
+    config: str, kinds: list[str], sizes: list[int], steps: int, repeats: int, resolution: int,
+    edt_impls: list[str], seed: int = 0,
 ) -> dict:
     import functools
 
@@ -88,79 +126,109 @@ def bench_env(
     out: dict = {
         "env_steps_per_s": {},
         "compile_s_by_kind": {},
+        "first_call_s_by_kind": {},
         "done_fraction": {},
         "params_as_constants": [],
     }
+    if "ldm" in kinds and len(edt_impls) > 1:
+        out["ldm_by_edt"] = {impl: {} for impl in edt_impls[1:]}
+        out["ldm_edt_speedup"] = {impl: {} for impl in edt_impls[1:]}
     fallback_errors = (jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError)
     for kind in kinds:
         env, params = make_env(load_config(config, [f"obs.kind={kind}", f"obs.resolution={resolution}"]))
-        rollout = _make_rollout(env, steps)
-        traced = jax.jit(rollout, donate_argnums=(2, 3))  # params an argument, as in the trainer
-        closed = jax.jit(functools.partial(rollout, params), donate_argnums=(1, 2))  # params constants
-        for d in ("env_steps_per_s", "compile_s_by_kind", "done_fraction"):
+        for d in ("env_steps_per_s", "compile_s_by_kind", "first_call_s_by_kind", "done_fraction"):
             out[d][kind] = {}
+        impls = edt_impls if kind == "ldm" else edt_impls[:1]
         for b in sizes:
-            states, obs = _head(states_max, b), jnp.zeros((b, *env.observation_shape), jnp.float32)
             key = jax.random.key(seed + 1)
-            call = functools.partial(traced, params, key)
-            t0 = time.perf_counter()
-            if kind in out["params_as_constants"]:
-                call = functools.partial(closed, key)
-                res = jax.block_until_ready(call(states, obs))
-            else:
-                try:
-                    res = jax.block_until_ready(call(states, obs))
-                except fallback_errors:  # raised while tracing, before any buffer is donated
-                    out["params_as_constants"].append(kind)
-                    call = functools.partial(closed, key)
-                    res = jax.block_until_ready(call(states, obs))
-            out["compile_s_by_kind"][kind][str(b)] = round(time.perf_counter() - t0, 2)
-            best = float("inf")
-            for _ in range(repeats):
+            obs0 = jnp.zeros((b, *env.observation_shape), jnp.float32)
+            calls, compile_s = [], []  # (compiled call, its own copy of the initial (states, obs))
+            for impl in impls:
+                # a fresh closure per implementation: JAX caches traces per function, and the switch is
+                # read while tracing
+                rollout = _make_rollout(env, steps)
+                args = (_head(states_max, b), jnp.copy(obs0))
+                if kind not in out["params_as_constants"]:
+                    try:  # params an argument, as in the trainer
+                        fn, c_s = _compile(rollout, (params, key, *args), (2, 3), impl)
+                        calls.append((functools.partial(fn, params, key), args))
+                    except fallback_errors:  # raised while tracing, before any buffer is donated
+                        out["params_as_constants"].append(kind)
+                if kind in out["params_as_constants"]:
+                    fn, c_s = _compile(functools.partial(rollout, params), (key, *args), (1, 2), impl)
+                    calls.append((functools.partial(fn, key), args))
+                compile_s.append(c_s)
+            res, first_s = [], []
+            for call, args in calls:
                 t0 = time.perf_counter()
-                res = jax.block_until_ready(call(res[0], res[1]))
-                best = min(best, time.perf_counter() - t0)
-            out["env_steps_per_s"][kind][str(b)] = round(b * steps / best, 1)
-            out["done_fraction"][kind][str(b)] = round(float(res[2]) / (b * steps), 4)
-            if not np.isfinite(np.asarray(res[1])).all():
-                raise SystemExit(f"bench_obs: non-finite observation for kind={kind} B={b}")
-            del states, obs, res
+                res.append(jax.block_until_ready(call(*args)))
+                first_s.append(time.perf_counter() - t0)
+            best = [float("inf")] * len(calls)
+            for _ in range(repeats):  # interleaved rounds: every program sees the same background load
+                for k, (call, _) in enumerate(calls):
+                    t0 = time.perf_counter()
+                    res[k] = jax.block_until_ready(call(res[k][0], res[k][1]))
+                    best[k] = min(best[k], time.perf_counter() - t0)
+            rates = [round(b * steps / t, 1) for t in best]
+            out["env_steps_per_s"][kind][str(b)] = rates[0]
+            out["compile_s_by_kind"][kind][str(b)] = round(compile_s[0], 2)
+            out["first_call_s_by_kind"][kind][str(b)] = round(first_s[0], 2)
+            out["done_fraction"][kind][str(b)] = round(float(res[0][2]) / (b * steps), 4)
+            for k, impl in enumerate(impls[1:], start=1):
+                out["ldm_by_edt"][impl][str(b)] = {"env_steps_per_s": rates[k], "compile_s": round(compile_s[k], 2)}
+                out["ldm_edt_speedup"][impl][str(b)] = round(rates[0] / rates[k], 3)
+            for r in res:
+                if not np.isfinite(np.asarray(r[1])).all():
+                    raise SystemExit(f"bench_obs: non-finite observation for kind={kind} B={b}")
+            if len(res) > 1 and not np.array_equal(np.asarray(res[0][1]), np.asarray(res[1][1])):
+                raise SystemExit(f"bench_obs: EDT implementations {impls} disagree for kind={kind} B={b}")
+            del calls, res
     out["compile_s"] = out["compile_s_by_kind"][kinds[0]][str(sizes[0])]
     return out
 
 
-def bench_edt(n: int = 50, batch: int = 4096, repeats: int = 3, n_scipy: int = 200, seed: int = 0) -> dict:
+def bench_edt(edt_impls: list[str], n: int = 50, batch: int = 4096, repeats: int = 3, n_scipy: int = 200,
+              seed: int = 0) -> dict:
     import jax
     import jax.numpy as jnp
     import numpy as np
     from scipy import ndimage
 
-    from attend_jax.obs.maps import distance_transform
+    from attend_jax.obs.edt import distance_transform, resolve_impl
 
     masks = np.random.default_rng(seed).random((batch, n, n)) < 0.02
-    edt = jax.jit(jax.vmap(distance_transform))
     m = jnp.asarray(masks)
-    t0 = time.perf_counter()
-    jax.block_until_ready(edt(m))
-    compile_s = time.perf_counter() - t0
-    best = float("inf")
+    fns, compile_s = {}, {}
+    for impl in edt_impls:
+        name = resolve_impl(impl)
+        if name not in fns:
+            t0 = time.perf_counter()
+            fns[name] = jax.jit(jax.vmap(lambda x, i=name: distance_transform(x, i))).lower(m).compile()
+            compile_s[name] = round(time.perf_counter() - t0, 2)
+            jax.block_until_ready(fns[name](m))
+    best = dict.fromkeys(fns, float("inf"))
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(edt(m))
-        best = min(best, time.perf_counter() - t0)
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(m))
+            best[name] = min(best[name], time.perf_counter() - t0)
     t0 = time.perf_counter()
     for k in range(n_scipy):
         ndimage.distance_transform_edt(~masks[k])
     scipy_rate = n_scipy / (time.perf_counter() - t0)
     return {
-        "edt_maps_per_s": round(batch / best, 1),
+        "edt_maps_per_s_by_impl": {name: round(batch / t, 1) for name, t in best.items()},
+        "edt_compile_s_by_impl": compile_s,
         "scipy_edt_maps_per_s": round(scipy_rate, 1),
-        "edt_compile_s": round(compile_s, 2),
         "edt_batch": batch,
     }
 
 
 def main() -> None:
+    run_cli(_main)
+
+
+def _main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", action="store_true", help="print only the JSON object (one line)")
     ap.add_argument("--config", default="configs/walk.yaml")
@@ -169,18 +237,34 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=10, help="env steps per timed call")
     ap.add_argument("--repeats", type=int, default=2, help="timed calls per pair (best taken)")
     ap.add_argument("--resolution", type=int, default=50, help="obs.resolution N of the local maps")
+    ap.add_argument("--edt", default="auto,jax",
+                    help="EDT implementations (ATTEND_EDT values), the first gives the headline figures")
     ap.add_argument("--no-edt", action="store_true", help="skip the EDT micro-benchmark")
     args = ap.parse_args()
 
     import jax
 
+    from attend_jax.config import ConfigError
+    from attend_jax.obs import edt_ffi
+    from attend_jax.obs.edt import IMPLS, resolve_impl
+
     kinds = [k for k in args.kinds.split(",") if k]
     sizes = [int(s) for s in args.sizes.split(",") if s]
-    out = bench_env(args.config, kinds, sizes, args.steps, args.repeats, args.resolution)
+    edt_impls = [k for k in args.edt.split(",") if k]
+    for k in edt_impls or [""]:
+        if k not in IMPLS:
+            raise ConfigError(f"--edt: {k!r} is not one of {IMPLS}")
+        if k == "ffi" and not edt_ffi.available():
+            raise ConfigError(f"--edt: ffi is not available: {edt_ffi.unavailable_reason()}")
+    headline = resolve_impl(edt_impls[0])
+    # an implementation that resolves to the headline's is the same program: time it once
+    edt_impls = edt_impls[:1] + [k for k in dict.fromkeys(edt_impls[1:]) if resolve_impl(k) != headline]
+    out = bench_env(args.config, kinds, sizes, args.steps, args.repeats, args.resolution, edt_impls)
     if not args.no_edt:
-        out.update(bench_edt(args.resolution))
+        out.update(bench_edt(edt_impls, args.resolution))
     out.update(
         {
+            "edt_impl": headline,
             "config": args.config,
             "resolution": args.resolution,
             "steps_per_call": args.steps,

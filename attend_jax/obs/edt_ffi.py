@@ -1,0 +1,80 @@
+"""The native exact EDT: an XLA FFI custom call on CPU (``csrc/edt_ffi.cc``, built by ``setup.py``).
+
+``setup.py`` compiles ``csrc/edt_ffi.cc`` into ``attend_jax/obs/_edt_ffi<EXT_SUFFIX>`` (an optional
+extension: without a C++ compiler or the jaxlib headers the install goes on without it).  To build it in a
+checkout by hand::
+
+    python setup.py build_ext --inplace
+
+:func:`available` loads that library with ``ctypes`` once per process and registers its handler as the
+FFI target :data:`TARGET` for the CPU platform; when the file is missing or does not load it returns
+False and :func:`unavailable_reason` says why, and :mod:`attend_jax.obs.edt` falls back to the pure-JAX
+transform (``obs.edt`` / ``ATTEND_EDT`` = ``auto``).  :func:`edt_call` is the custom call itself; its
+results equal the pure-JAX path's bit for bit (``tests/obs/test_edt_ffi.py``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.machinery
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+#: FFI target name of the native EDT (CPU)
+TARGET: str = "attend_jax_edt"
+#: file stem of the built library next to this module
+LIBRARY_STEM: str = "_edt_ffi"
+
+_loaded: bool | None = None  # None: not tried yet
+_reason: str = ""
+
+
+def library_path() -> Path | None:
+    """The built library next to this module (any of the interpreter's extension suffixes), or None."""
+    here = Path(__file__).resolve().parent
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        p = here / f"{LIBRARY_STEM}{suffix}"
+        if p.is_file():
+            return p
+    return None
+
+
+def available() -> bool:
+    """True when the native EDT is loaded and registered (tried once per process, never raises)."""
+    global _loaded, _reason
+    if _loaded is None:
+        path = library_path()
+        if path is None:
+            _loaded, _reason = False, (f"{LIBRARY_STEM}*.so not built next to {Path(__file__).name} "
+                                       "(python setup.py build_ext --inplace)")
+        else:
+            try:
+                lib = ctypes.CDLL(str(path))
+                jax.ffi.register_ffi_target(TARGET, jax.ffi.pycapsule(lib.AttendJaxEdt), platform="cpu")
+                _loaded = True
+            except (OSError, AttributeError, RuntimeError, ValueError) as e:  # bad / foreign build
+                _loaded, _reason = False, f"{path.name} did not load: {e}"
+    return _loaded
+
+
+def unavailable_reason() -> str:
+    """Why :func:`available` is False ("" when it is True or was not asked yet)."""
+    return _reason
+
+
+def edt_call(masks: jax.Array, empty_value: float, divide_by_w: bool) -> jax.Array:
+    """The custom call on ``masks`` (..., H, W) (any dtype; nonzero = occupied): (..., H, W) float32.
+
+    Per map: the exact EDT in cells (``sqrtf`` of the integer squared distance), divided by ``float32(W)``
+    when ``divide_by_w``; a map without an occupied cell is filled with ``empty_value``.  Leading
+    dimensions, and any ``vmap`` around the call, are one batch for the kernel (``broadcast_all``).
+    Requires :func:`available`.
+    """
+    masks = jnp.asarray(masks)
+    if masks.ndim < 2:
+        raise ValueError(f"edt_call: masks must be (..., H, W), got shape {masks.shape}")
+    call = jax.ffi.ffi_call(TARGET, jax.ShapeDtypeStruct(masks.shape, jnp.float32), vmap_method="broadcast_all")
+    return call(masks.astype(bool), empty_value=np.float32(empty_value), divide_by_w=bool(divide_by_w))

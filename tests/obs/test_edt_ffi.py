@@ -1,0 +1,134 @@
+"""The native EDT (attend_jax/obs/csrc, an XLA FFI custom call) against the pure-JAX path bit for bit, and
+both against scipy: random masks of every density, empty / full / single-cell maps, lines that take each of
+the kernel's strategies, env-like local maps, batches across the kernel's thread chunks, nested vmap.
+
+Skipped when the library is not built (``python setup.py build_ext --inplace``); ``ATTEND_REQUIRE_FFI=1``
+turns the skip into a failure, for a CI whose install builds it."""
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from attend_jax.obs import edt, edt_ffi, maps
+
+if not edt_ffi.available():
+    if os.environ.get("ATTEND_REQUIRE_FFI") == "1":
+        raise RuntimeError(f"ATTEND_REQUIRE_FFI=1 but the native EDT is not available: {edt_ffi.unavailable_reason()}")
+    pytest.skip(f"native EDT not available: {edt_ffi.unavailable_reason()}", allow_module_level=True)
+
+_dt = {impl: jax.jit(jax.vmap(lambda m, i=impl: edt.distance_transform(m, i))) for impl in ("ffi", "jax")}
+
+
+def _oracle(m):
+    """scipy's EDT in float32 (exact: see test_edt._scipy_or_inf), +inf for an empty map."""
+    if not m.any():
+        return np.full(m.shape, np.inf, np.float32)
+    return ndimage.distance_transform_edt(~m).astype(np.float32)
+
+
+def _bits(x):
+    return np.asarray(x).view(np.uint32)
+
+
+def _check(m):
+    """ffi == jax bit for bit, and == scipy, on a (B, H, W) stack."""
+    got = _dt["ffi"](jnp.asarray(m))
+    ref = _dt["jax"](jnp.asarray(m))
+    assert got.dtype == jnp.float32 and got.shape == m.shape
+    np.testing.assert_array_equal(_bits(got), _bits(ref))
+    out = np.asarray(got)
+    for k in range(m.shape[0]):
+        np.testing.assert_array_equal(out[k], _oracle(m[k]), err_msg=f"map {k}")
+
+
+def _structured(h, w, rng):
+    """Maps that drive each strategy of the kernel: one horizontal line (rows first), one vertical line
+    (columns first, candidates), a dense speckle (columns first, offsets), corners, a filled block."""
+    out = []
+    for kind in ("hline", "vline", "speckle", "corner", "block", "two_rows"):
+        m = np.zeros((h, w), bool)
+        if kind == "hline":
+            m[rng.integers(h), :] = True
+        elif kind == "vline":
+            m[:, rng.integers(w)] = True
+        elif kind == "speckle":
+            m = rng.random((h, w)) < 0.3
+        elif kind == "corner":
+            m[h - 1, w - 1] = True
+        elif kind == "block":
+            m[h // 3 : h // 2 + 1, w // 4 : w // 2 + 1] = True
+        else:
+            m[0, rng.integers(w)] = m[h - 1, rng.integers(w)] = True
+        out.append(m)
+    return out
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 9), (9, 1), (7, 13), (25, 25), (38, 38), (50, 50), (64, 64),
+                                   (65, 65), (75, 75), (100, 100), (3, 140), (140, 3)])
+def test_ffi_equals_jax_and_scipy(shape):
+    h, w = shape
+    rng = np.random.default_rng(h * 1000 + w)
+    ms = [rng.random(shape) < p for p in (0.002, 0.01, 0.02, 0.05, 0.2, 0.7)]
+    ms += _structured(h, w, rng)
+    ms += [np.zeros(shape, bool), np.ones(shape, bool)]
+    _check(np.stack(ms))
+
+
+def test_ffi_across_thread_chunks():
+    """300 maps (several 64-map chunks and a remainder), every kind mixed, in one call."""
+    rng = np.random.default_rng(11)
+    ms = []
+    for k in range(300):
+        ms.append(_structured(50, 50, rng)[k % 6] if k % 3 else rng.random((50, 50)) < rng.choice([0.0, 0.01, 0.1]))
+    _check(np.stack(ms))
+
+
+def test_ffi_env_like_local_maps():
+    """The three channels local_maps rasterises (LIDAR hits, target capsule, other persons' capsules)."""
+    rng = np.random.default_rng(5)
+    b, nb, k = 32, 720, 11
+    ang = 2 * np.pi * np.arange(nb) / nb
+    rr = rng.uniform(0.3, 3.0, (b, nb))
+    hits = np.stack([rr * np.cos(ang), rr * np.sin(ang)], -1).astype(np.float32)
+    lm = jax.vmap(lambda *a: maps.local_maps(*a, 50, 2.5, 1.0, 0.25))(
+        jnp.asarray(hits), jnp.asarray(rng.random((b, nb)) < 0.5),
+        jnp.asarray(rng.uniform(-1, 1, (b, 2)), jnp.float32), jnp.asarray(rng.uniform(-1, 1, (b, 2)), jnp.float32),
+        jnp.asarray(rng.random(b) < 0.7), jnp.asarray(rng.uniform(-2, 2, (b, k, 2)), jnp.float32),
+        jnp.asarray(rng.uniform(-1, 1, (b, k, 2)), jnp.float32), jnp.asarray(rng.random((b, k)) < 0.3))
+    lm = np.asarray(lm)
+    assert lm[:, 0].any() and lm[:, 1].any() and lm[:, 2].any() and not lm[:, 1].all()
+    _check(lm.reshape(-1, 50, 50))
+
+
+def test_ldm_ffi_equals_jax_nested_vmap():
+    """maps.ldm (EDT / N, sqrt(2) for an empty channel) under vmap over envs: the same float32 bits."""
+    rng = np.random.default_rng(9)
+    m = rng.random((5, 3, 50, 50)) < rng.choice([0.0, 0.005, 0.05, 1.0], (5, 3))[..., None, None]
+    m[0, :] = False  # an env with every channel empty
+    got = jax.jit(jax.vmap(lambda x: maps.ldm(x, "ffi")))(jnp.asarray(m))
+    ref = jax.jit(jax.vmap(lambda x: maps.ldm(x, "jax")))(jnp.asarray(m))
+    np.testing.assert_array_equal(_bits(got), _bits(ref))
+    np.testing.assert_array_equal(np.asarray(got)[0], np.full((3, 50, 50), np.float32(np.sqrt(2.0))))
+    # and the default ("auto" on CPU) lowers to the custom call
+    assert edt_ffi.TARGET in jax.jit(jax.vmap(lambda x: maps.ldm(x))).lower(m).as_text()
+
+
+def test_ffi_single_map_and_any_dtype():
+    m = np.zeros((25, 38), bool)
+    m[3, 30] = m[20, 2] = True
+    out = jax.jit(lambda x: edt.distance_transform(x, "ffi"))(jnp.asarray(m))
+    np.testing.assert_array_equal(np.asarray(out), _oracle(m))
+    # nonzero = occupied, as in the JAX path's jnp.where(mask, ...)
+    f = edt_ffi.edt_call(jnp.asarray(m, jnp.float32) * 3.0, np.inf, False)
+    np.testing.assert_array_equal(np.asarray(f), _oracle(m))
+
+
+def test_ffi_bad_shapes():
+    with pytest.raises(ValueError, match=r"masks must be \(\.\.\., H, W\)"):
+        edt_ffi.edt_call(jnp.zeros((4,), bool), 0.0, False)
+    with pytest.raises(Exception, match=r"map sides must be in \[1, 16384\], got 1 x 16385"):
+        jax.block_until_ready(edt_ffi.edt_call(jnp.zeros((1, 16385), bool), 0.0, False))
