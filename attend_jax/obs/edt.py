@@ -231,7 +231,7 @@ def _normalised_jax(maps: jax.Array, fill: float) -> jax.Array:
     return jnp.where(empty[:, None, None], jnp.float32(fill), dist).reshape(maps.shape)
 
 
-def _dispatch(maps: jax.Array, jax_fn, native_fn, impl: str | None) -> jax.Array:
+def native_or_jax(maps: jax.Array, jax_fn, native_fn, impl: str | None) -> jax.Array:
     """``jax_fn(maps)`` or ``native_fn(maps)`` as :func:`resolve_impl` decides; under ``"auto"`` the native
     branch is the CPU case of ``lax.platform_dependent`` (only the lowering platform's branch is lowered)."""
     if resolve_impl(impl) == "jax":
@@ -256,7 +256,7 @@ def distance_transform(mask: jax.Array, impl: str | None = None) -> jax.Array:
     mask = jnp.asarray(mask)
     if mask.ndim != 2:
         raise ValueError(f"distance_transform: mask must be (H, W), got shape {mask.shape}")
-    return _dispatch(mask, distance_transform_jax, lambda m: edt_ffi.edt_call(m, EMPTY_DISTANCE, False), impl)
+    return native_or_jax(mask, distance_transform_jax, lambda m: edt_ffi.edt_call(m, EMPTY_DISTANCE, False), impl)
 
 
 def normalised_distances(maps: jax.Array, fill: float, impl: str | None = None) -> jax.Array:
@@ -266,4 +266,4 @@ def normalised_distances(maps: jax.Array, fill: float, impl: str | None = None) 
     maps = jnp.asarray(maps)
     if maps.ndim < 2:
         raise ValueError(f"normalised_distances: maps must be (..., N, M), got shape {maps.shape}")
-    return _dispatch(maps, lambda m: _normalised_jax(m, fill), lambda m: edt_ffi.edt_call(m, fill, True), impl)
+    return native_or_jax(maps, lambda m: _normalised_jax(m, fill), lambda m: edt_ffi.edt_call(m, fill, True), impl)

@@ -25,6 +25,8 @@ import numpy as np
 
 #: FFI target name of the native EDT (CPU)
 TARGET: str = "attend_jax_edt"
+#: FFI target name of the native cell marking (CPU)
+CELLS_TARGET: str = "attend_jax_cells"
 #: file stem of the built library next to this module
 LIBRARY_STEM: str = "_edt_ffi"
 
@@ -54,6 +56,7 @@ def available() -> bool:
             try:
                 lib = ctypes.CDLL(str(path))
                 jax.ffi.register_ffi_target(TARGET, jax.ffi.pycapsule(lib.AttendJaxEdt), platform="cpu")
+                jax.ffi.register_ffi_target(CELLS_TARGET, jax.ffi.pycapsule(lib.AttendJaxCells), platform="cpu")
                 _loaded = True
             except (OSError, AttributeError, RuntimeError, ValueError) as e:  # bad / foreign build
                 _loaded, _reason = False, f"{path.name} did not load: {e}"
@@ -78,3 +81,12 @@ def edt_call(masks: jax.Array, empty_value: float, divide_by_w: bool) -> jax.Arr
         raise ValueError(f"edt_call: masks must be (..., H, W), got shape {masks.shape}")
     call = jax.ffi.ffi_call(TARGET, jax.ShapeDtypeStruct(masks.shape, jnp.float32), vmap_method="broadcast_all")
     return call(masks.astype(bool), empty_value=np.float32(empty_value), divide_by_w=bool(divide_by_w))
+
+
+def cells_call(flat: jax.Array, resolution: int) -> jax.Array:
+    """(..., resolution, resolution) bool: the cells whose flat index ``row * resolution + col`` appears in
+    ``flat`` (..., M) int32, as ``zeros.at[flat].set(True, mode="drop")``: a negative index counts from
+    the end, what is then outside ``[0, resolution^2)`` is dropped.  Requires :func:`available`."""
+    shape = (*flat.shape[:-1], resolution, resolution)
+    call = jax.ffi.ffi_call(CELLS_TARGET, jax.ShapeDtypeStruct(shape, jnp.bool_), vmap_method="broadcast_all")
+    return call(flat.astype(jnp.int32))

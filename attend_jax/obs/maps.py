@@ -40,7 +40,8 @@ import jax
 import jax.numpy as jnp
 
 # EMPTY_DISTANCE and distance_transform are re-exported: callers take the EDT from this module
-from attend_jax.obs.edt import EMPTY_DISTANCE, distance_transform, normalised_distances  # noqa: F401
+from attend_jax.obs import edt_ffi
+from attend_jax.obs.edt import EMPTY_DISTANCE, distance_transform, native_or_jax, normalised_distances  # noqa: F401
 
 
 def cell_centres(resolution: int, window_m: float) -> tuple[jax.Array, jax.Array]:
@@ -76,7 +77,8 @@ def points_to_cells(xy: jax.Array, resolution: int, window_m: float) -> tuple[ja
     return row, col, inside
 
 
-def rasterise_points(xy: jax.Array, valid: jax.Array, resolution: int, window_m: float) -> jax.Array:
+def rasterise_points(xy: jax.Array, valid: jax.Array, resolution: int, window_m: float, impl: str | None = None
+                     ) -> jax.Array:
     """Binary map of the cells containing at least one valid point.
 
     Args:
@@ -89,8 +91,11 @@ def rasterise_points(xy: jax.Array, valid: jax.Array, resolution: int, window_m:
     n2 = resolution * resolution
     # Points that are invalid or outside get an out-of-range index, which mode="drop" discards.
     flat = jnp.where(valid & inside, row * resolution + col, n2)
-    grid = jnp.zeros((n2,), dtype=bool).at[flat].set(True, mode="drop")
-    return grid.reshape(resolution, resolution)
+
+    def scatter(f: jax.Array) -> jax.Array:
+        return jnp.zeros((n2,), dtype=bool).at[f].set(True, mode="drop").reshape(resolution, resolution)
+
+    return native_or_jax(flat, scatter, lambda f: edt_ffi.cells_call(f, resolution), impl)
 
 
 def rasterise_capsules(

@@ -147,6 +147,9 @@ def test_auto_falls_back_to_jax_without_the_library(no_native, monkeypatch):
     hlo = jax.jit(lambda x: maps.ldm(x)).lower(m).as_text()
     assert edt_ffi.TARGET not in hlo
     np.testing.assert_array_equal(np.asarray(maps.ldm(jnp.asarray(m))), np.asarray(maps.ldm(jnp.asarray(m), "jax")))
+    xy = jnp.asarray([[1.0, 0.01], [9.0, 9.0]], jnp.float32)
+    hlo = jax.jit(lambda p: maps.rasterise_points(p, jnp.ones(2, bool), 50, 2.5)).lower(xy).as_text()
+    assert edt_ffi.CELLS_TARGET not in hlo
 
 
 def test_a_library_that_does_not_load_falls_back(tmp_path, monkeypatch):

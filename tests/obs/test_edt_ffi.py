@@ -1,6 +1,7 @@
 """The native EDT (attend_jax/obs/csrc, an XLA FFI custom call) against the pure-JAX path bit for bit, and
 both against scipy: random masks of every density, empty / full / single-cell maps, lines that take each of
-the kernel's strategies, env-like local maps, batches across the kernel's thread chunks, nested vmap.
+the kernel's strategies, env-like local maps, batches across the kernel's thread chunks, nested vmap; and
+the native cell marking of rasterise_points against jnp's scatter.
 
 Skipped when the library is not built (``python setup.py build_ext --inplace``); ``ATTEND_REQUIRE_FFI=1``
 turns the skip into a failure, for a CI whose install builds it."""
@@ -132,3 +133,24 @@ def test_ffi_bad_shapes():
         edt_ffi.edt_call(jnp.zeros((4,), bool), 0.0, False)
     with pytest.raises(Exception, match=r"map sides must be in \[1, 16384\], got 1 x 16385"):
         jax.block_until_ready(edt_ffi.edt_call(jnp.zeros((1, 16385), bool), 0.0, False))
+
+
+def test_cells_equals_the_jax_scatter():
+    """The native cell marking of rasterise_points == jnp's scatter with mode="drop", negative and
+    out-of-range indices included, under vmap."""
+    rng = np.random.default_rng(2)
+    flat = jnp.asarray(rng.integers(-2 * 2500 - 3, 2 * 2500 + 3, (9, 720)), jnp.int32)
+    got = jax.jit(jax.vmap(lambda f: edt_ffi.cells_call(f, 50)))(flat)
+    ref = jax.vmap(lambda f: jnp.zeros(2500, bool).at[f].set(True, mode="drop").reshape(50, 50))(flat)
+    assert got.dtype == jnp.bool_ and got.shape == (9, 50, 50)
+    np.testing.assert_array_equal(np.asarray(got), np.asarray(ref))
+
+
+def test_rasterise_points_ffi_equals_jax():
+    rng = np.random.default_rng(4)
+    xy = jnp.asarray(rng.uniform(-2.0, 2.0, (16, 720, 2)), jnp.float32)
+    valid = jnp.asarray(rng.random((16, 720)) < 0.6)
+    got = jax.jit(jax.vmap(lambda p, v: maps.rasterise_points(p, v, 50, 2.5, "ffi")))(xy, valid)
+    ref = jax.jit(jax.vmap(lambda p, v: maps.rasterise_points(p, v, 50, 2.5, "jax")))(xy, valid)
+    np.testing.assert_array_equal(np.asarray(got), np.asarray(ref))
+    assert np.asarray(got).any()

@@ -13,11 +13,16 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cstring>
 #include <condition_variable>
 #include <cstdint>
 #include <memory>
 #include <mutex>
 #include <string>
+
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#endif
 
 #include "edt_kernel.h"
 #include "xla/ffi/api/ffi.h"
@@ -28,14 +33,60 @@ namespace {
 
 using BatchFn = void (*)(const uint8_t*, float*, int64_t, int, int, float, bool);
 
-void batch_portable(const uint8_t* m, float* out, int64_t n, int h, int w, float empty, bool div) {
-  attend_edt::Work k(h, w);
-  attend_edt::edt_batch(m, out, n, k, empty, div);
+#if defined(__x86_64__) || defined(__i386__)
+// Non-temporal stores of the output (123 MB of float32 per step for 4096 envs x 3 channels at 50 x 50, far
+// larger than the caches): no read-for-ownership of each line, and the caches stay with the rest of the
+// env step.  Called, not inlined, from the kernels (a different target than theirs is allowed for a call).
+// (Written out twice: intrinsics must sit in a function of their own target.)
+__attribute__((target("avx2"), noinline)) void stream_avx(float* __restrict dst, const float* __restrict src,
+                                                           float fill, size_t n) {
+  size_t i = 0;
+  for (; i < n && reinterpret_cast<uintptr_t>(dst + i) % 32 != 0; ++i) dst[i] = src ? src[i] : fill;
+  if (src) {
+    for (; i + 8 <= n; i += 8) _mm256_stream_ps(dst + i, _mm256_loadu_ps(src + i));
+  } else {
+    const __m256 v = _mm256_set1_ps(fill);
+    for (; i + 8 <= n; i += 8) _mm256_stream_ps(dst + i, v);
+  }
+  for (; i < n; ++i) dst[i] = src ? src[i] : fill;
 }
 
-#if defined(__x86_64__) || defined(__i386__)
+__attribute__((noinline)) void stream_sse2(float* __restrict dst, const float* __restrict src, float fill,
+                                           size_t n) {
+  size_t i = 0;
+  for (; i < n && reinterpret_cast<uintptr_t>(dst + i) % 16 != 0; ++i) dst[i] = src ? src[i] : fill;
+  if (src) {
+    for (; i + 4 <= n; i += 4) _mm_stream_ps(dst + i, _mm_loadu_ps(src + i));
+  } else {
+    const __m128 v = _mm_set1_ps(fill);
+    for (; i + 4 <= n; i += 4) _mm_stream_ps(dst + i, v);
+  }
+  for (; i < n; ++i) dst[i] = src ? src[i] : fill;
+}
+
+struct AvxSink {
+  void operator()(float* dst, const float* src, float fill, size_t n) const { stream_avx(dst, src, fill, n); }
+};
+struct Sse2Sink {
+  void operator()(float* dst, const float* src, float fill, size_t n) const { stream_sse2(dst, src, fill, n); }
+};
+
+// the kernels, built for AVX2 and for the baseline ISA (SSE2 on x86-64); the fence orders the batch's
+// non-temporal stores before the caller's completion counter
 __attribute__((target("avx2"))) void batch_avx2(const uint8_t* m, float* out, int64_t n, int h, int w,
                                                   float empty, bool div) {
+  attend_edt::Work k(h, w);
+  attend_edt::edt_batch(m, out, n, k, empty, div, AvxSink());
+  _mm_sfence();
+}
+
+void batch_portable(const uint8_t* m, float* out, int64_t n, int h, int w, float empty, bool div) {
+  attend_edt::Work k(h, w);
+  attend_edt::edt_batch(m, out, n, k, empty, div, Sse2Sink());
+  _mm_sfence();
+}
+#else
+void batch_portable(const uint8_t* m, float* out, int64_t n, int h, int w, float empty, bool div) {
   attend_edt::Work k(h, w);
   attend_edt::edt_batch(m, out, n, k, empty, div);
 }
@@ -110,7 +161,37 @@ ffi::Error EdtImpl(ffi::ThreadPool pool, ffi::Buffer<ffi::PRED> mask, ffi::Resul
   return ffi::Error::Success();
 }
 
+// Occupancy maps from flat cell indices: out[b, c] = any_k idx[b, k] == c, as jnp's
+// `zeros.at[idx].set(True, mode="drop")`: a negative index counts from the end (NumPy), what is then outside
+// [0, cells) is dropped.
+ffi::Error CellsImpl(ffi::Buffer<ffi::S32> idx, ffi::ResultBuffer<ffi::PRED> out) {
+  const auto di = idx.dimensions();
+  const auto dout = out->dimensions();
+  if (di.size() < 1 || dout.size() < 2)
+    return ffi::Error::InvalidArgument("attend_jax_cells: idx must be (..., M) and out (..., N, N)");
+  const int64_t m = di[di.size() - 1];
+  const int64_t cells = dout[dout.size() - 2] * dout[dout.size() - 1];
+  const int64_t n = cells > 0 ? static_cast<int64_t>(out->element_count()) / cells : 0;
+  if (m > 0 && static_cast<int64_t>(idx.element_count()) / m != n)
+    return ffi::Error::InvalidArgument("attend_jax_cells: idx and out batch sizes differ");
+  const int32_t* ix = idx.typed_data();
+  uint8_t* o = reinterpret_cast<uint8_t*>(out->typed_data());
+  std::memset(o, 0, static_cast<size_t>(n) * cells);
+  for (int64_t b = 0; b < n; ++b) {
+    uint8_t* ob = o + b * cells;
+    const int32_t* ib = ix + b * m;
+    for (int64_t k = 0; k < m; ++k) {
+      const int64_t c = ib[k] < 0 ? ib[k] + cells : ib[k];
+      if (c >= 0 && c < cells) ob[c] = 1;
+    }
+  }
+  return ffi::Error::Success();
+}
+
 }  // namespace
+
+XLA_FFI_DEFINE_HANDLER_SYMBOL(AttendJaxCells, CellsImpl,
+                              ffi::Ffi::Bind().Arg<ffi::Buffer<ffi::S32>>().Ret<ffi::Buffer<ffi::PRED>>());
 
 XLA_FFI_DEFINE_HANDLER_SYMBOL(AttendJaxEdt, EdtImpl,
                               ffi::Ffi::Bind()

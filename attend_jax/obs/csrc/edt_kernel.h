@@ -70,6 +70,8 @@ struct Work {
   std::vector<int> cand;             // occupied row / column indices
   std::vector<uint8_t> col_any;      // (w,)
   std::vector<uint8_t> row_any;      // (h,)
+  std::vector<float> stage_buf;      // the map being written, before it is streamed to the output
+  float* stage = nullptr;            // 32-byte aligned, h * w + kLanes floats (whole-vector row stores)
 
   Work(int h_, int w_) : h(h_), w(w_), nv((w_ + kLanes - 1) / kLanes), wp(nv * kLanes) {
     far = h + w;
@@ -85,29 +87,37 @@ struct Work {
     cand.reserve(std::max(h, w));
     col_any.assign(w, 0);
     row_any.assign(h, 0);
+    stage_buf.assign(static_cast<size_t>(h) * w + 2 * kLanes, 0.0f);
+    stage = stage_buf.data();
+    while (reinterpret_cast<uintptr_t>(stage) % 32 != 0) ++stage;
   }
 };
 
-// Output row i from the exact squared distances in b.  Whole vectors are stored while they stay inside the
-// map: the lanes past w land on later rows of the same map, which are written afterwards.
+// Where a finished map goes: `sink(dst, src, fill, n)` writes n floats to dst, copied from src, or all
+// equal to `fill` when src is null.  This is the plain one; edt_ffi.cc passes non-temporal x86 sinks.
+struct PlainSink {
+  void operator()(float* __restrict dst, const float* __restrict src, float fill, size_t n) const {
+    if (src) {
+      std::memcpy(dst, src, n * sizeof(float));
+    } else {
+      std::fill(dst, dst + n, fill);
+    }
+  }
+};
+
+// Row i of the staged map from the exact squared distances in b: whole vectors, the lanes past w landing
+// on later rows (written afterwards) or in the stage's padding.
 template <int NV>
-EDT_INLINE void write_row(const vi* b, float* __restrict out, int i, const Work& k, bool divide_by_w) {
+EDT_INLINE void write_row(const vi* b, float* __restrict stage, int i, const Work& k, bool divide_by_w) {
   const int w = k.w, nv = NV > 0 ? NV : k.nv;
   const vf inv_w = vf{} + 1.0f / static_cast<float>(w);
-  float* o = out + static_cast<size_t>(i) * w;
-  const bool spill_ok = static_cast<size_t>(i) * w + k.wp <= static_cast<size_t>(k.h) * w;
+  float* o = stage + static_cast<size_t>(i) * w;
   for (int q = 0; q < nv; ++q) {
     const vf x = __builtin_convertvector(b[q], vf);
     vf r;
     for (int l = 0; l < kLanes; ++l) r[l] = __builtin_sqrtf(x[l]);
     if (divide_by_w) r = r * inv_w;
-    if (q < nv - 1 || spill_ok) {
-      *reinterpret_cast<vf*>(o + q * kLanes) = r;
-    } else {
-      float tmp[kLanes];
-      *reinterpret_cast<vf*>(tmp) = r;
-      std::memcpy(o + q * kLanes, tmp, sizeof(float) * (w - q * kLanes));
-    }
+    *reinterpret_cast<vf*>(o + q * kLanes) = r;
   }
 }
 
@@ -120,7 +130,8 @@ EDT_INLINE int32_t row_max(const vi* b, int nv_rt) {
 }
 
 template <int NV>
-EDT_INLINE void columns_first(const uint8_t* __restrict m, float* __restrict out, Work& k, bool divide_by_w) {
+EDT_INLINE void columns_first(const uint8_t* __restrict m, float* __restrict out, Work& k, bool divide_by_w,
+                              bool offsets) {
   const int h = k.h, w = k.w, wp = k.wp, stride = k.g2_stride;
   const int nv = NV > 0 ? NV : k.nv;
   int32_t* __restrict g = k.g.data();
@@ -153,7 +164,7 @@ EDT_INLINE void columns_first(const uint8_t* __restrict m, float* __restrict out
   const int32_t* sq = k.sq.data();
   // offset steps tried before falling back to the nc candidates: a step costs about 2.5 candidates (two
   // shifted rows, and the max that tests convergence)
-  const int max_offset = std::min(w - 1, nc * 2 / 5);
+  const int max_offset = offsets ? std::min(w - 1, nc * 2 / 5) : 0;
   const vi tail = vload(k.tail.data());
   for (int i = 0; i < h; ++i) {
     const int32_t* row = k.g2.data() + static_cast<size_t>(i) * stride + wp;  // row[-wp .. 2 wp) readable
@@ -247,10 +258,25 @@ EDT_INLINE void rows_first(const uint8_t* __restrict m, float* __restrict out, W
 }
 
 // One (h, w) map; `m` is h * w bytes (0 / 1), `out` h * w floats.
-template <int NV>
+template <int NV, class Sink>
 EDT_INLINE void edt_map(const uint8_t* __restrict m, float* __restrict out, Work& k, float empty_value,
-                        bool divide_by_w) {
+                        bool divide_by_w, const Sink& sink) {
   const int h = k.h, w = k.w;
+  const size_t cells = static_cast<size_t>(h) * w;
+  // most env maps are empty (no LIDAR hit, no detected person in the window): one pass over the map's
+  // words settles those, and counts the occupied cells (bytes are 0 / 1: the multiply sums a word's bytes)
+  int64_t occupied = 0;
+  size_t c = 0;
+  for (; c + 8 <= cells; c += 8) {
+    uint64_t word;
+    std::memcpy(&word, m + c, 8);
+    occupied += static_cast<int64_t>((word * 0x0101010101010101ull) >> 56);
+  }
+  for (; c < cells; ++c) occupied += m[c] != 0;
+  if (occupied == 0) {
+    sink(out, nullptr, empty_value, cells);
+    return;
+  }
   uint8_t* col_any = k.col_any.data();
   uint8_t* row_any = k.row_any.data();
   std::memset(col_any, 0, w);
@@ -265,43 +291,48 @@ EDT_INLINE void edt_map(const uint8_t* __restrict m, float* __restrict out, Work
     row_any[i] = row != 0;
     kr += row != 0;
   }
-  if (kr == 0) {
-    std::fill(out, out + static_cast<size_t>(h) * w, empty_value);
-    return;
-  }
   int kc = 0;
   for (int j = 0; j < w; ++j) kc += col_any[j] != 0;
   k.cand.clear();
   if (kr * kRowsFirstRatio >= kc) {
     for (int j = 0; j < w; ++j)
       if (col_any[j]) k.cand.push_back(j);
-    columns_first<NV>(m, out, k, divide_by_w);
+    // offsets pay when a row's farthest cell is near a feature: with the occupied cells spread evenly that
+    // distance is about sqrt(cells / occupied) offsets, each costing ~2.5 candidates (measured on env maps
+    // and random masks of 2-20 %, scripts/bench_edt.py): 2.5 sqrt(cells / occupied) < kc
+    const bool offsets = 25 * static_cast<int64_t>(cells) < 4 * static_cast<int64_t>(kc) * kc * occupied;
+    columns_first<NV>(m, k.stage, k, divide_by_w, offsets);
   } else {
     for (int i = 0; i < h; ++i)
       if (row_any[i]) k.cand.push_back(i);
-    rows_first<NV>(m, out, k, divide_by_w);
+    rows_first<NV>(m, k.stage, k, divide_by_w);
   }
+  sink(out, k.stage, 0.0f, cells);
 }
 
 // A batch of n maps of one shape, contiguous.
-template <int NV>
-EDT_INLINE void edt_maps(const uint8_t* m, float* out, int64_t n, Work& k, float empty_value, bool divide_by_w) {
+template <int NV, class Sink>
+EDT_INLINE void edt_maps(const uint8_t* m, float* out, int64_t n, Work& k, float empty_value, bool divide_by_w,
+                         const Sink& sink) {
   const size_t cells = static_cast<size_t>(k.h) * k.w;
-  for (int64_t b = 0; b < n; ++b) edt_map<NV>(m + b * cells, out + b * cells, k, empty_value, divide_by_w);
+  for (int64_t b = 0; b < n; ++b)
+    edt_map<NV>(m + b * cells, out + b * cells, k, empty_value, divide_by_w, sink);
 }
 
 // Dispatch on the vectors per row: compile-time kernels for w <= 64, the runtime-width one beyond.
-EDT_INLINE void edt_batch(const uint8_t* m, float* out, int64_t n, Work& k, float empty_value, bool divide_by_w) {
+template <class Sink = PlainSink>
+EDT_INLINE void edt_batch(const uint8_t* m, float* out, int64_t n, Work& k, float empty_value, bool divide_by_w,
+                          const Sink& sink = Sink()) {
   switch (k.nv) {
-    case 1: return edt_maps<1>(m, out, n, k, empty_value, divide_by_w);
-    case 2: return edt_maps<2>(m, out, n, k, empty_value, divide_by_w);
-    case 3: return edt_maps<3>(m, out, n, k, empty_value, divide_by_w);
-    case 4: return edt_maps<4>(m, out, n, k, empty_value, divide_by_w);
-    case 5: return edt_maps<5>(m, out, n, k, empty_value, divide_by_w);
-    case 6: return edt_maps<6>(m, out, n, k, empty_value, divide_by_w);
-    case 7: return edt_maps<7>(m, out, n, k, empty_value, divide_by_w);
-    case 8: return edt_maps<8>(m, out, n, k, empty_value, divide_by_w);
-    default: return edt_maps<0>(m, out, n, k, empty_value, divide_by_w);
+    case 1: return edt_maps<1>(m, out, n, k, empty_value, divide_by_w, sink);
+    case 2: return edt_maps<2>(m, out, n, k, empty_value, divide_by_w, sink);
+    case 3: return edt_maps<3>(m, out, n, k, empty_value, divide_by_w, sink);
+    case 4: return edt_maps<4>(m, out, n, k, empty_value, divide_by_w, sink);
+    case 5: return edt_maps<5>(m, out, n, k, empty_value, divide_by_w, sink);
+    case 6: return edt_maps<6>(m, out, n, k, empty_value, divide_by_w, sink);
+    case 7: return edt_maps<7>(m, out, n, k, empty_value, divide_by_w, sink);
+    case 8: return edt_maps<8>(m, out, n, k, empty_value, divide_by_w, sink);
+    default: return edt_maps<0>(m, out, n, k, empty_value, divide_by_w, sink);
   }
 }
 
