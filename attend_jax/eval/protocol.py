@@ -53,6 +53,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from attend_jax import parallel
 from attend_jax.config import Config, ConfigError, load_config
 from attend_jax.env.env import AttendEnv, EnvParams, make_env
 from attend_jax.eval.cases import EPISODE_SECTIONS, case_list_version
@@ -371,8 +372,11 @@ class Protocol:
         return self._call("reset", jnp.asarray(case_ids, jnp.int32))
 
     def run(self, keys: jax.Array, obs: jax.Array, states: EnvState) -> dict[str, Any]:
-        """Per-case arrays of :func:`rollout_from` (blocks until done)."""
-        return jax.block_until_ready(self._call("run", keys, obs, states))
+        """Per-case arrays of :func:`rollout_from` (blocks until done).  With several devices the cases are
+        split over them, padded with copies of case 0 that are dropped again (:mod:`attend_jax.parallel`)."""
+        n = keys.shape[0]
+        out = self._call("run", *parallel.shard_cases((keys, obs, states)))
+        return jax.block_until_ready(parallel.take_cases(out, n))
 
     def report(self, per_case: dict[str, Any], stress: str = "") -> dict[str, Any]:
         """The JSON report: identification, case-list version (tagged with the stress list's name, if any) and

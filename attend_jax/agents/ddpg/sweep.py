@@ -23,7 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from attend_jax.agents.ddpg import losses
+from attend_jax import parallel
+from attend_jax.agents.ddpg import losses, sharding
 from attend_jax.agents.ddpg.learner import TrainError, _default_factory, make_chunk_runner, make_learner
 from attend_jax.eval import rollout as ev
 
@@ -109,6 +110,7 @@ def sweep(
     deterministic eval on the test world + the last chunk's train metrics)."""
     from tqdm import tqdm
 
+    parallel.initialize_distributed()  # multi-host from $ATTEND_JAX_COORDINATOR etc.; no-op when unset
     if seeds < 1:
         raise TrainError(f"--seeds must be >= 1, got {seeds}")
     runs = build_runs(cfg, seeds, grid)
@@ -123,6 +125,7 @@ def sweep(
     hparams = _stack([losses.hparams_from_config(c.train) for c, _ in runs], "hyperparameters")
     keys = jnp.stack([jax.random.PRNGKey(c.train.seed) for c, _ in runs])
     ts = jax.jit(jax.vmap(learner.init))(keys, env_params, hparams)
+    ts = sharding.shard_sweep_state(ts, n, cfg.train.n_envs)  # runs (or envs) over the devices; 1 device: no-op
     run_chunk = make_chunk_runner(learner, vmapped=True)
     trials = max(cfg.eval.train_trials, 1)
     eval_fn = jax.jit(jax.vmap(lambda a, p: learner.evaluate(eval_env, p, a, trials)))
@@ -135,13 +138,13 @@ def sweep(
     bar = tqdm(total=tc.total_env_steps, disable=not progress, unit="step", desc=f"sweep x{n}")
     while env_steps < tc.total_env_steps:
         ts, m = run_chunk(ts, env_steps >= tc.learning_starts)
-        m = jax.device_get(m)
+        m = jax.device_get(parallel.host_local(m))
         env_steps += chunk_steps
         bar.update(chunk_steps)
         last = {k: np.asarray(v) for k, v in m.items()}
     bar.close()
     wall = time.perf_counter() - t0
-    per_case = jax.device_get(eval_fn(ts.nets.actor, eval_params))
+    per_case = jax.device_get(parallel.host_local(eval_fn(ts.nets.actor, eval_params)))
     rows = []
     for i, (_, labels) in enumerate(runs):
         one = jax.tree.map(lambda x, i=i: x[i], per_case)

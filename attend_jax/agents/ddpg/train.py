@@ -16,7 +16,8 @@ from typing import Any
 
 import jax
 
-from attend_jax.agents.ddpg import losses
+from attend_jax import parallel
+from attend_jax.agents.ddpg import losses, sharding
 from attend_jax.agents.ddpg.checkpoint import (
     _checkpoint_manager,
     _config_diff,
@@ -97,6 +98,7 @@ def train(
     from attend_jax.config import config_to_dict, save_config
     from attend_jax.policy_io.format import export_policy
 
+    parallel.initialize_distributed()  # multi-host from $ATTEND_JAX_COORDINATOR etc.; no-op when unset
     TRACE_COUNTS.clear()
     out = Path(out_dir)
     ckpt_dir = out / "checkpoints"
@@ -105,6 +107,7 @@ def train(
     env, env_params = factory(cfg)
     eval_env, eval_params = factory(ev.eval_config(cfg), world=cfg.env.test_world)
     learner = make_learner(cfg, env)
+    sharding.check_envs(tc.n_envs)  # the env batch must divide over the devices (one device: always)
     has_ckpt = ckpt_dir.is_dir() and any(p.name.isdigit() for p in ckpt_dir.iterdir())
     if resume and not has_ckpt:
         raise TrainError(f"--resume: no checkpoint in {ckpt_dir}")
@@ -125,11 +128,12 @@ def train(
     mgr = _checkpoint_manager(ckpt_dir, tc.keep_checkpoints)
     if resume:
         abstract = jax.eval_shape(init, jax.random.PRNGKey(tc.seed), env_params, hparams)
-        ts = _restore(mgr, mgr.latest_step(), abstract, ckpt_dir)
+        ts = _restore(mgr, mgr.latest_step(), sharding.abstract_with_shardings(abstract, tc.n_envs), ckpt_dir)
     else:
         ts = init(jax.random.PRNGKey(tc.seed), env_params, hparams)
         if tc.init_actor:
             ts = _with_initial_actor(ts, tc.init_actor, env, tc.network)
+    ts = sharding.shard_train_state(ts, tc.n_envs)  # the env batch split over the devices (no-op on one device)
 
     e = tc.n_envs
     chunk_steps = tc.steps_per_chunk * e
