@@ -113,6 +113,12 @@ def host_local(tree: Any) -> Any:
     return multihost_utils.process_allgather(tree, tiled=True)
 
 
+def is_primary() -> bool:
+    """True on process 0, the one that writes logs, configs, tables and exported policies (always True
+    with one process)."""
+    return jax.process_index() == 0
+
+
 def describe() -> dict[str, Any]:
     """What the batch is split over: process count and index, devices (all hosts and local), platform."""
     return {

@@ -154,7 +154,8 @@ def sweep(
             if k in last:
                 row[f"loss/{k}"] = float(last[k][i])
         rows.append(row)
-    _write_tables(Path(out_dir), rows, {"env_steps": env_steps, "runs": n, "wall_s": wall})
+    if parallel.is_primary():  # several processes: process 0 writes the tables
+        _write_tables(Path(out_dir), rows, {"env_steps": env_steps, "runs": n, "wall_s": wall})
     return rows
 
 

@@ -9,6 +9,7 @@ TrainState: networks, targets, optimiser states, OU noise, env states, replay, R
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -121,7 +122,9 @@ def train(
         diff = [k for k in _config_diff(saved, config_to_dict(cfg)) if k != "train.total_env_steps"]
         if diff:
             raise TrainError(f"--resume: config differs from {out / 'config.yaml'} in {', '.join(diff)}")
-    save_config(cfg, out / "config.yaml")
+    primary = parallel.is_primary()  # several processes (multi-host): only process 0 writes the run's files
+    if primary:
+        save_config(cfg, out / "config.yaml")
 
     init, run_chunk, eval_fn = _programs(cfg, learner, eval_env)
     hparams = losses.hparams_from_config(tc)
@@ -144,8 +147,8 @@ def train(
     from tensorboardX import SummaryWriter
     from tqdm import tqdm
 
-    writer = SummaryWriter(str(out / "tb"))
-    log_f = (out / "log.jsonl").open("a")
+    writer = SummaryWriter(str(out / "tb"), write_to_disk=primary)
+    log_f = (out / "log.jsonl").open("a") if primary else open(os.devnull, "w")
     bar = tqdm(
         total=tc.total_env_steps,
         initial=min(env_steps, tc.total_env_steps),
@@ -227,9 +230,10 @@ def train(
     if not last_eval and cfg.eval.train_trials > 0:
         last_eval = ev.summarise(jax.device_get(eval_fn(ts.nets.actor, eval_params)))
     wall = time.perf_counter() - t0
-    export_policy(
-        out, learner.spec, jax.device_get(ts.nets.actor), cfg, tuple(env.observation_shape), env.obs_kind
-    )
+    if primary:
+        export_policy(
+            out, learner.spec, jax.device_get(ts.nets.actor), cfg, tuple(env.observation_shape), env.obs_kind
+        )
     return {
         "env_steps": env_steps,
         "updates": int(ts.updates),
