@@ -27,6 +27,8 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from attend_jax.config_schema import ConfigError
+
 AXIS = "data"
 """Name of the mesh axis the batch is split along."""
 
@@ -38,8 +40,9 @@ ENV_NUM_PROCESSES = "ATTEND_JAX_NUM_PROCESSES"  # number of processes (usually o
 ENV_PROCESS_ID = "ATTEND_JAX_PROCESS_ID"  # this process's index, 0 .. num_processes - 1
 
 
-class ParallelError(ValueError):
-    """A one-line user-facing error about devices or the distributed setup."""
+class ParallelError(ConfigError):
+    """A one-line user-facing error about the distributed setup (a ConfigError, so every CLI reports it as
+    ``error: ...`` through :func:`attend_jax.cli.common.run_cli`)."""
 
 
 def device_count() -> int:

@@ -1,4 +1,5 @@
-"""Train seeds x a hyperparameter grid in one vmapped program and write a results table.
+"""Train seeds x a hyperparameter grid (one vmapped program, or Ray Tune trials with --backend ray) and write a
+results table.
 
 Thin wrapper of :func:`attend_jax.cli.sweep.main` (installed as ``attend-sweep``); ``--help`` lists the flags.
 """

@@ -112,7 +112,7 @@ def ray_sweep(config: str | None, sets: Sequence[str], seeds: int, grid_items: S
             tune.with_resources(fn, {"cpu": cpus_per_trial, "gpu": gpus_per_trial}),
             param_space={"trial": tune.grid_search(list(range(len(trials))))},
             tune_config=tune.TuneConfig(reuse_actors=False),
-            run_config=tune.RunConfig(name="ray", storage_path=str(out / "ray"), verbose=0),
+            run_config=tune.RunConfig(name="ray", storage_path=str(out), verbose=0),  # records in OUT/ray
         )
         results = tuner.fit()
     finally:
