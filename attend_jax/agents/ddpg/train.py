@@ -9,6 +9,7 @@ TrainState: networks, targets, optimiser states, OU noise, env states, replay, R
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -16,7 +17,8 @@ from typing import Any
 
 import jax
 
-from attend_jax.agents.ddpg import losses
+from attend_jax import parallel
+from attend_jax.agents.ddpg import losses, sharding
 from attend_jax.agents.ddpg.checkpoint import (
     _checkpoint_manager,
     _config_diff,
@@ -97,6 +99,7 @@ def train(
     from attend_jax.config import config_to_dict, save_config
     from attend_jax.policy_io.format import export_policy
 
+    parallel.initialize_distributed()  # multi-host from $ATTEND_JAX_COORDINATOR etc.; no-op when unset
     TRACE_COUNTS.clear()
     out = Path(out_dir)
     ckpt_dir = out / "checkpoints"
@@ -105,6 +108,7 @@ def train(
     env, env_params = factory(cfg)
     eval_env, eval_params = factory(ev.eval_config(cfg), world=cfg.env.test_world)
     learner = make_learner(cfg, env)
+    sharding.check_envs(tc.n_envs)  # the env batch must divide over the devices (one device: always)
     has_ckpt = ckpt_dir.is_dir() and any(p.name.isdigit() for p in ckpt_dir.iterdir())
     if resume and not has_ckpt:
         raise TrainError(f"--resume: no checkpoint in {ckpt_dir}")
@@ -118,18 +122,21 @@ def train(
         diff = [k for k in _config_diff(saved, config_to_dict(cfg)) if k != "train.total_env_steps"]
         if diff:
             raise TrainError(f"--resume: config differs from {out / 'config.yaml'} in {', '.join(diff)}")
-    save_config(cfg, out / "config.yaml")
+    primary = parallel.is_primary()  # several processes (multi-host): only process 0 writes the run's files
+    if primary:
+        save_config(cfg, out / "config.yaml")
 
     init, run_chunk, eval_fn = _programs(cfg, learner, eval_env)
     hparams = losses.hparams_from_config(tc)
     mgr = _checkpoint_manager(ckpt_dir, tc.keep_checkpoints)
     if resume:
         abstract = jax.eval_shape(init, jax.random.PRNGKey(tc.seed), env_params, hparams)
-        ts = _restore(mgr, mgr.latest_step(), abstract, ckpt_dir)
+        ts = _restore(mgr, mgr.latest_step(), sharding.abstract_with_shardings(abstract, tc.n_envs), ckpt_dir)
     else:
         ts = init(jax.random.PRNGKey(tc.seed), env_params, hparams)
         if tc.init_actor:
             ts = _with_initial_actor(ts, tc.init_actor, env, tc.network)
+    ts = sharding.shard_train_state(ts, tc.n_envs)  # the env batch split over the devices (no-op on one device)
 
     e = tc.n_envs
     chunk_steps = tc.steps_per_chunk * e
@@ -140,8 +147,8 @@ def train(
     from tensorboardX import SummaryWriter
     from tqdm import tqdm
 
-    writer = SummaryWriter(str(out / "tb"))
-    log_f = (out / "log.jsonl").open("a")
+    writer = SummaryWriter(str(out / "tb"), write_to_disk=primary)
+    log_f = (out / "log.jsonl").open("a") if primary else open(os.devnull, "w")
     bar = tqdm(
         total=tc.total_env_steps,
         initial=min(env_steps, tc.total_env_steps),
@@ -223,9 +230,10 @@ def train(
     if not last_eval and cfg.eval.train_trials > 0:
         last_eval = ev.summarise(jax.device_get(eval_fn(ts.nets.actor, eval_params)))
     wall = time.perf_counter() - t0
-    export_policy(
-        out, learner.spec, jax.device_get(ts.nets.actor), cfg, tuple(env.observation_shape), env.obs_kind
-    )
+    if primary:
+        export_policy(
+            out, learner.spec, jax.device_get(ts.nets.actor), cfg, tuple(env.observation_shape), env.obs_kind
+        )
     return {
         "env_steps": env_steps,
         "updates": int(ts.updates),
