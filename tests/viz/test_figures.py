@@ -1,5 +1,5 @@
 """Smoke test of attend_jax.viz.scene and attend_jax.viz.figures on a tiny real-config scene (90 beams,
-16 x 16 maps, 5 people slots).
+20 x 20 maps, the coarsest the config accepts, 5 people slots).
 
 The reset is replaced by ``blank_state`` (a reset compiles for ~17 s); ``place`` sets every field the
 figures read.  Besides "a PNG was written", the maps are checked against the scene's hand-computed robot
@@ -17,7 +17,7 @@ import pytest
 from attend_jax.viz.figures import make_figures, reward_fields
 from attend_jax.viz.scene import FIG5_SCENE, build_scene, observe
 
-TINY = ("lidar.n_beams=90", "obs.resolution=16", "env.max_people=5", "env.crowd_max=4")
+TINY = ("lidar.n_beams=90", "obs.resolution=20", "env.max_people=5", "env.crowd_max=4")
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
@@ -28,15 +28,15 @@ def scene():
 
 def test_maps_follow_the_scene(scene) -> None:
     lm = observe(scene, "lm")
-    assert lm.shape == (3, 16, 16)
-    n = 16
-    # target capsule: centre (0.8, 0.6) m in the robot frame -> row floor((1.25 - 0.8) / (2.5 / 16)) = 2,
-    # col floor((1.25 - 0.6) / 0.15625) = 4: the front-left quadrant
+    assert lm.shape == (3, 20, 20)
+    n = 20
+    # target capsule: centre (0.8, 0.6) m in the robot frame -> row floor((1.25 - 0.8) / (2.5 / 20)) = 3,
+    # col floor((1.25 - 0.6) / 0.125) = 5: the front-left quadrant
     rows, cols = np.nonzero(lm[1])
-    assert lm[1, 2, 4] == 1.0
+    assert lm[1, 3, 5] == 1.0
     assert rows.max() < n // 2 and cols.max() < n // 2
-    # the corridor wall at y = 8.5 m is 0.9 m to the right: col floor((1.25 + 0.9) / 0.15625) = 13
-    assert lm[0, :, 13].sum() + lm[0, :, 14].sum() >= n // 2
+    # the corridor wall at y = 8.5 m is 0.9 m to the right: col floor((1.25 + 0.9) / 0.125) = 17
+    assert lm[0, :, 17].sum() + lm[0, :, 18].sum() >= n // 2
     ldm = observe(scene, "ldm")
     assert np.all(ldm[lm > 0] == 0.0) and np.all(ldm[lm == 0] > 0.0)
 
