@@ -1,4 +1,4 @@
-"""The native exact EDT: an XLA FFI custom call on CPU (``csrc/edt_ffi.cc``, built by ``setup.py``).
+"""The native obs kernels: XLA FFI custom calls on CPU (``csrc/edt_ffi.cc``, built by ``setup.py``).
 
 ``setup.py`` compiles ``csrc/edt_ffi.cc`` into ``attend_jax/obs/_edt_ffi<EXT_SUFFIX>`` (an optional
 extension: without a C++ compiler or the jaxlib headers the install goes on without it).  To build it in a
@@ -6,17 +6,19 @@ checkout by hand::
 
     python setup.py build_ext --inplace
 
-:func:`available` loads that library with ``ctypes`` once per process and registers its handler as the
-FFI target :data:`TARGET` for the CPU platform; when the file is missing or does not load it returns
-False and :func:`unavailable_reason` says why, and :mod:`attend_jax.obs.edt` falls back to the pure-JAX
-transform (``obs.edt`` / ``ATTEND_EDT`` = ``auto``).  :func:`edt_call` is the custom call itself; its
-results equal the pure-JAX path's bit for bit (``tests/obs/test_edt_ffi.py``).
+:func:`available` loads that library with ``ctypes`` once per process and registers its handlers as the
+FFI targets :data:`TARGET` (the exact EDT, :func:`edt_call`) and :data:`CELLS_TARGET` (occupancy from cell
+indices, :func:`cells_call`) for the CPU platform; when the file is missing or does not load it returns
+False, :func:`unavailable_reason` says why, and :mod:`attend_jax.obs.edt` falls back to pure JAX (the switch
+``ATTEND_EDT`` = ``auto``).  Both calls equal their pure-JAX paths bit for bit
+(``tests/obs/test_edt_ffi.py``).
 """
 
 from __future__ import annotations
 
 import ctypes
 import importlib.machinery
+import threading
 from pathlib import Path
 
 import jax
@@ -32,6 +34,7 @@ LIBRARY_STEM: str = "_edt_ffi"
 
 _loaded: bool | None = None  # None: not tried yet
 _reason: str = ""
+_lock = threading.Lock()  # one registration even when several threads trace at once
 
 
 def library_path() -> Path | None:
@@ -47,20 +50,26 @@ def library_path() -> Path | None:
 def available() -> bool:
     """True when the native EDT is loaded and registered (tried once per process, never raises)."""
     global _loaded, _reason
-    if _loaded is None:
-        path = library_path()
-        if path is None:
-            _loaded, _reason = False, (f"{LIBRARY_STEM}*.so not built next to {Path(__file__).name} "
-                                       "(python setup.py build_ext --inplace)")
-        else:
-            try:
-                lib = ctypes.CDLL(str(path))
-                jax.ffi.register_ffi_target(TARGET, jax.ffi.pycapsule(lib.AttendJaxEdt), platform="cpu")
-                jax.ffi.register_ffi_target(CELLS_TARGET, jax.ffi.pycapsule(lib.AttendJaxCells), platform="cpu")
-                _loaded = True
-            except (OSError, AttributeError, RuntimeError, ValueError) as e:  # bad / foreign build
-                _loaded, _reason = False, f"{path.name} did not load: {e}"
+    if _loaded is not None:
+        return _loaded
+    with _lock:
+        if _loaded is None:
+            _loaded, _reason = _load()
     return _loaded
+
+
+def _load() -> tuple[bool, str]:
+    """Load the library and register its targets: (loaded, why not)."""
+    path = library_path()
+    if path is None:
+        return False, f"{LIBRARY_STEM}*.so not built next to {Path(__file__).name} (python setup.py build_ext --inplace)"
+    try:
+        lib = ctypes.CDLL(str(path))
+        jax.ffi.register_ffi_target(TARGET, jax.ffi.pycapsule(lib.AttendJaxEdt), platform="cpu")
+        jax.ffi.register_ffi_target(CELLS_TARGET, jax.ffi.pycapsule(lib.AttendJaxCells), platform="cpu")
+    except (OSError, AttributeError, RuntimeError, ValueError) as e:  # a bad or foreign build
+        return False, f"{path.name} did not load: {e}"
+    return True, ""
 
 
 def unavailable_reason() -> str:

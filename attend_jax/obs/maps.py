@@ -28,8 +28,10 @@ Distance transform
 ------------------
 ``distance_transform`` (re-exported from :mod:`attend_jax.obs.edt`) is the exact Euclidean distance
 transform, equal to ``scipy.ndimage.distance_transform_edt(~mask)``; :func:`ldm` normalises it per channel
-with ``edt.normalised_distances``.  Both run the native FFI kernel on CPU when it is built, else pure JAX,
-with the same float32 results (``obs.edt`` switch: ``attend_jax/obs/edt.py``).
+with ``edt.normalised_distances``.  Both, and the cell marking of :func:`rasterise_points`, run native FFI
+kernels on CPU when they are built, else pure JAX, with the same results bit for bit (the switch
+``impl`` / ``ATTEND_EDT``: ``attend_jax/obs/edt.py``).  The capsule tests stay in JAX: XLA:CPU contracts
+their multiply-adds into FMAs, which a native kernel could not reproduce bit for bit.
 """
 
 from __future__ import annotations
@@ -83,6 +85,8 @@ def rasterise_points(xy: jax.Array, valid: jax.Array, resolution: int, window_m:
 
     Args:
       xy: (M, 2) float, robot frame, m.  valid: (M,) bool.
+      impl: who marks the cells (the indices are computed here either way): ``"auto"`` | ``"jax"`` (a
+        scatter) | ``"ffi"`` (``edt_ffi.cells_call``), as in :func:`attend_jax.obs.edt.distance_transform`.
 
     Returns:
       (N, N) bool.

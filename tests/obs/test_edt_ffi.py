@@ -154,3 +154,25 @@ def test_rasterise_points_ffi_equals_jax():
     ref = jax.jit(jax.vmap(lambda p, v: maps.rasterise_points(p, v, 50, 2.5, "jax")))(xy, valid)
     np.testing.assert_array_equal(np.asarray(got), np.asarray(ref))
     assert np.asarray(got).any()
+
+
+def test_baseline_isa_build_equals_jax(tmp_path):
+    """The kernel's baseline-ISA build (what a CPU without AVX2 runs), forced in a fresh process."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "check.py"
+    script.write_text(
+        "import jax, jax.numpy as jnp, numpy as np\n"
+        "from attend_jax.obs import edt, edt_ffi, maps\n"
+        "assert edt_ffi.available(), edt_ffi.unavailable_reason()\n"
+        "rng = np.random.default_rng(0)\n"
+        "m = rng.random((40, 3, 50, 50)) < rng.choice([0.0, 0.003, 0.03, 0.3], (40, 3))[..., None, None]\n"
+        "m[1, 0, 7, :] = True\n"
+        "m[2, 1, :, 9] = True\n"
+        "f = [jax.jit(jax.vmap(lambda x, i=i: maps.ldm(x, i)))(m) for i in ('ffi', 'jax')]\n"
+        "assert np.array_equal(np.asarray(f[0]).view(np.uint32), np.asarray(f[1]).view(np.uint32))\n"
+        "print('ok')\n")
+    env = {**os.environ, "ATTEND_EDT_BASELINE_ISA": "1"}
+    res = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]

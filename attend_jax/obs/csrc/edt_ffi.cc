@@ -10,12 +10,14 @@
 // pool take from a shared counter; the caller only waits for chunks that another thread has already
 // taken (and is therefore running), so the call cannot deadlock on a busy pool.  The kernel is compiled
 // twice, for AVX2 and for the baseline ISA, and picked once per process with __builtin_cpu_supports.
+// A second target, "attend_jax_cells", marks occupied cells from flat indices (maps.rasterise_points).
 
 #include <algorithm>
 #include <atomic>
-#include <cstring>
 #include <condition_variable>
 #include <cstdint>
+#include <cstdlib>
+#include <cstring>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -92,7 +94,11 @@ void batch_portable(const uint8_t* m, float* out, int64_t n, int h, int w, float
 }
 #endif
 
+// AVX2 when the CPU has it, unless ATTEND_EDT_BASELINE_ISA=1 (set before the library loads: the tests run
+// the baseline build this way)
 BatchFn pick_kernel() {
+  const char* baseline = std::getenv("ATTEND_EDT_BASELINE_ISA");
+  if (baseline != nullptr && std::strcmp(baseline, "1") == 0) return batch_portable;
 #if defined(__x86_64__) || defined(__i386__)
   __builtin_cpu_init();
   if (__builtin_cpu_supports("avx2")) return batch_avx2;
