@@ -28,7 +28,9 @@ their compile; ``scipy_edt_maps_per_s`` = ``scipy.ndimage.distance_transform_edt
 Initial states come from one jitted batched reset at the largest size (the physics state does not depend on
 the observation kind), sliced for the smaller sizes.
 
-Measured: ``attend_jax/obs/edt.py`` quotes the LDM figures of both EDT paths from one run.
+Measured (shared 2-core AMD EPYC, load ~3-5, ``--kinds ldm --sizes 4096``): ldm 27,827 env-steps/s with
+the native EDT against 18,669 with the pure-JAX one in the same run (1.49x), compile 21.5 s vs 24.0 s, 4 %
+of steps end an episode; more in ``attend_jax/obs/edt.py``.
 """
 
 from __future__ import annotations

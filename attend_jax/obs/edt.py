@@ -67,11 +67,30 @@ allocator) it costs ~3 ms.  That is a process setting, not something this module
 
 Native transform (``csrc/edt_kernel.h``)
 ----------------------------------------
-Per map: one pass finds the occupied rows / columns (an empty map is filled and done); the column pass
-runs down the columns as two vectorised sweeps; the row pass takes, per row, either growing offsets
-``|j - j'| <= D`` until ``(D + 1)^2 >= max_j D^2`` (exact, and short where features are near every cell)
-or the occupied columns as candidates; maps with few occupied rows run rows first instead.  All in int32
-vectors, then ``sqrtf``.  Rates: ``scripts/bench_edt.py`` (both paths in one process).
+Per map: one pass over the map's words settles an empty map (filled) and counts the occupied cells; the
+column pass runs down the columns as two int32-vector sweeps; the row pass takes, per row, either growing
+offsets ``|j - j'| <= D`` until ``(D + 1)^2 >= max_j D^2`` (exact; chosen when the occupancy predicts a
+short ``D``) or the occupied columns as candidates (one broadcast and one precomputed row of
+``(j - c)^2`` each); maps with far fewer occupied rows than columns run rows first, visiting the occupied
+rows outward with the same stop.  Then ``sqrtf`` (times the float32 ``1 / W`` for ``ldm``: the product
+XLA compiles the JAX path's ``/ W`` into), and non-temporal stores of the finished map.  The work follows
+the occupied lines, not the cells, because env maps are sparse: at B = 4096 after 10 random steps 41 /
+61 / 96 % of the obstacle / target / others channels are empty and an occupied map has 5-9 occupied
+lines.  Measured (shared 2-core AMD EPYC, load ~5):
+
+* kernel alone, CPU time per 50 x 50 map (``experiments/edt_fh.cc``, same masks, outputs identical): env
+  maps (``experiments/dump_lm_maps.py``) 1.8 us against 9.9 us for a scalar integer-exact
+  Felzenszwalb-Huttenlocher lower envelope over the same column pass; random 2 % masks 6.2 vs 33.6 us,
+  20 % 4.2 vs 43.8 us;
+* jit(vmap) over 4096 maps against this module's JAX transform, interleaved (``scripts/bench_edt.py``,
+  ``MALLOC_MMAP_THRESHOLD_=4294967296`` so that page faults of the fresh output do not dominate): random
+  2 % masks 174.9k vs 75.6k maps/s, env-like channels 157.1k vs 71.6k, 20 % 256.7k vs 58.1k; with glibc's
+  default threshold 69.5k vs 51.7k on random 2 %;
+* the full env step (``python scripts/bench_obs.py --json --kinds ldm --sizes 4096``, both programs in one
+  run, load ~3-5): 27,827 env-steps/s against 18,669 with the JAX transform (1.49x); compile 21.5 s vs
+  24.0 s.  A kernel that only fills its output would make the step ~4 % cheaper (process CPU time,
+  15.8k against 15.2k env-steps per CPU-second at load ~10): the EDT no longer limits the LDM step; the
+  capsule rasterisation and the simulation do (the rasterisation stays in JAX, see ``maps``).
 """
 
 from __future__ import annotations
