@@ -144,6 +144,7 @@ def local_maps(
     window_m: float = 2.5,
     t_pred_s: float = 1.0,
     person_radius: float = 0.25,
+    impl: str | None = None,
 ) -> jax.Array:
     """The three binary local maps (LM) of one env.
 
@@ -153,11 +154,12 @@ def local_maps(
       others_pos, others_vel: (K, 2) the detected other persons.  others_valid: (K,) bool.
       resolution: static N.  window_m: m, window side.  t_pred_s: s, horizon of the swept capsule.
       person_radius: m, disc radius of a person.
+      impl: who marks the obstacle cells, as in :func:`rasterise_points` (the same bits either way).
 
     Returns:
       (3, N, N) bool: obstacles, target capsule, union of the others' capsules (module docstring).
     """
-    obstacles = rasterise_points(hit_xy, hit_valid, resolution, window_m)
+    obstacles = rasterise_points(hit_xy, hit_valid, resolution, window_m, impl)
     target = rasterise_capsules(target_pos[None], target_vel[None], jnp.reshape(target_valid, (1,)), resolution,
                                 window_m, t_pred_s, person_radius)[0]
     others = capsule_union(others_pos, others_vel, others_valid, resolution, window_m, t_pred_s, person_radius)
