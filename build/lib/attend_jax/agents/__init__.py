@@ -1,1 +1,0 @@
-"""Learning agents.  ``ddpg`` is the hand-written DDPG (with optional TD3 switches)."""

@@ -1,1 +1,0 @@
-"""Hand-written DDPG in Flax: ``networks`` (actor/critic), ``losses``, ``replay``, ``train``."""

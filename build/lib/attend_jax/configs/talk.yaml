@@ -1,4 +1,0 @@
-# Policy for the target's "talk" state: its scenario and reward set (paper Sec. IV-D), on top of base.yaml.
-base: base.yaml
-env:
-  user_state: talk

@@ -1,1 +1,0 @@
-"""Non-learned attendants: the geometric (proportional) one and the predictive DWA."""

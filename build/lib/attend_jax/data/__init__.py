@@ -1,1 +1,0 @@
-"""Real pedestrian data: the ETH / UCY obsmat loader and its download command."""

@@ -1,1 +1,0 @@
-"""The functional environment (one auto-reset) and its brax ``Env`` adapter."""

@@ -1,2 +1,0 @@
-"""Evaluation: seeded protocol cases, metrics, the vmapped protocol, trajectories, the paper's tables,
-curves and plots."""

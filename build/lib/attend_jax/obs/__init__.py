@@ -1,2 +1,0 @@
-"""Observations: robot-centred local maps, their exact distance transform, and the LDM / LM / LID / OI
-observation kinds."""

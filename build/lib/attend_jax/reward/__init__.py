@@ -1,1 +1,0 @@
-"""The paper's reward terms, eqs. (1)-(7), and the companion-position prior."""

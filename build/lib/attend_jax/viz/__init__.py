@@ -1,1 +1,0 @@
-"""Pictures: world renders, the paper's figures, episode rollouts and the Fig. 16 demo."""
