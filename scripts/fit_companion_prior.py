@@ -35,13 +35,7 @@ def main(argv: list[str] | None = None) -> dict:
     result: dict = {}
 
     def go() -> None:
-        from attend_jax.config import ConfigError
-        from attend_jax.reward.prior import PriorError
-
-        try:
-            result.update(_fit(args))
-        except PriorError as e:  # run_cli prints its own error types as one line; PriorError is not one
-            raise ConfigError(str(e)) from None
+        result.update(_fit(args))  # a PriorError is one of run_cli's expected errors: one line, exit 2
 
     run_cli(go)
     return result

@@ -51,15 +51,10 @@ def main(argv: list[str] | None = None) -> None:
         eth.error(f"--timeout {args.timeout}: must be > 0 s")
 
     def go() -> None:
-        from attend_jax.config import ConfigError
-
-        try:
-            status = download.install(args.dest, args.scenes, force=args.force, downloads=args.downloads,
-                                      verify=not args.no_verify, timeout_s=args.timeout,
-                                      log=lambda line: print(line, file=sys.stderr))
-        except download.DataError as e:
-            # run_cli prints the expected error types as one line; DataError is not (yet) one of them
-            raise ConfigError(str(e)) from None
+        # a DataError is one of run_cli's expected errors: one line, exit 2
+        status = download.install(args.dest, args.scenes, force=args.force, downloads=args.downloads,
+                                  verify=not args.no_verify, timeout_s=args.timeout,
+                                  log=lambda line: print(line, file=sys.stderr))
         print(json.dumps(status))
 
     run_cli(go)
