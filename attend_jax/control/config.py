@@ -36,6 +36,12 @@ class DWAConfig:
     # position (beside the user) is the reward's prior, which the robot then meets less often
     walk_behind_m: float = 0.9
     walk_side_m: float = 0.0  # m
+    # m, the standing user's spot: stand_behind_m behind it and stand_side_m to its side (its body frame).  The
+    # default lies inside the companion prior's lobe (-0.2, +-0.7), the standing zone, and off the line the user
+    # walks on when the dwell ends; (0.9, 0.0) is the walking spot.  On 100 tuning cases (env2, seeds 10000..)
+    # the DWA spent 77 % of the standing time in the zone, against 1 % at the walking spot, for 85 against 87 goals
+    stand_behind_m: float = 0.3
+    stand_side_m: float = 0.8
     lead_s: float = 0.3  # s, the walking spot leads the target by this much of its velocity
     moving_mps: float = 0.3  # m/s, above this target speed its frame follows its velocity, else its body yaw
     # static: predict the target along its plan (the next waypoints, up to its next dwell, at
@@ -55,3 +61,18 @@ class DWAConfig:
     fall_behind: bool = True
     spot_clear_m: float = 0.1  # m
     behind_m: float = 0.9  # m, the spot behind the target in a narrow passage
+    # m.  Which of the two side spots (sitting +-45 deg, talking +-90 deg, a walking side offset) the teacher
+    # heads for: the nearer one, except when their distances from the robot differ by less than side_tie_m;
+    # then the one further to the robot's left (in the robot's frame).  0 is the nearer one always.  From
+    # straight behind or in front of the user the two are equally near, and a student imitating the nearer
+    # one learns the average of the two labels: it stays on the user's axis, in the path the user walks on
+    # after the dwell.  A margin makes the label a function that one frame of the robot's view decides
+    side_tie_m: float = 0.5
+    # deg (plan-aware).  Sitting / talking: when the dwell ends the user turns from its facing towards its next
+    # waypoint as it walks off, sweeping through the side spot on that side; a side spot whose bearing from the
+    # user lies inside that turn, widened by walk_on_sweep_deg, counts as blocked and the teacher waits on the
+    # other side.  Turns over walk_on_sweep_max_deg (either way round) block neither.  0 is off: the teacher
+    # then stands where it arrived, which is often in the user's way.  On 100 tuning cases the DWA reached 91
+    # sitting goals with 0 collisions with the user at 15 deg, against 71 and 19 with it off
+    walk_on_sweep_deg: float = 15.0
+    walk_on_sweep_max_deg: float = 160.0  # deg

@@ -14,10 +14,11 @@ People prediction (the ``dwa`` config section, :class:`attend_jax.config.DWAConf
 (:func:`predict_people`: the social force and the target's scenario machine, :func:`attend_jax.sim.step.people_step`,
 with the robot driving on at its current command), so a walker's push on the target is seen coming; with
 ``plan_aware`` only, the target walks its plan and the others keep their velocity; with neither, everybody
-keeps their velocity.  Where the chosen side
-spot is blocked by a wall or a static disc, the other side is taken, else the spot straight behind the target
-(``fall_behind``).  Cost of one candidate (all terms summed over the horizon steps k = 1..H, time-weighted
-towards the end):
+keeps their velocity.  Of the two side spots the teacher takes the nearer one, or near a tie the one to the
+robot's left (``side_tie_m``); a side spot blocked by a wall or a static disc, or (sitting / talking) lying in
+the turn the user makes onto its next leg when the dwell ends (``walk_on_sweep_deg``), is given up for the
+other side, else the spot straight behind the target is taken (``fall_behind``).  Cost of one candidate (all
+terms summed over the horizon steps k = 1..H, time-weighted towards the end):
 
 - **position**: squared distance of the predicted robot to the predicted preferred spot of the user state
   (walking / standing: straight behind the target, (-0.9, 0) m in its frame of motion, or with a side
@@ -97,6 +98,28 @@ def predict_along_plan(target: TargetState, pos: jax.Array, speed: jax.Array, ya
     return xy, seg_yaw[j]
 
 
+def pick_side(pose: jax.Array, spots: jax.Array, tie_m: float) -> jax.Array:
+    """() int32: which of the two side ``spots`` (2, 2) [m, world] the robot at ``pose`` (3,) heads for: the
+    nearer one, or, when their distances differ by less than ``tie_m`` [m], the one further to the robot's left
+    (``DWAConfig.side_tie_m``)."""
+    rel = spots - pose[:2]
+    dist = jnp.linalg.norm(rel, axis=-1)
+    left = -jnp.sin(pose[2]) * rel[:, 0] + jnp.cos(pose[2]) * rel[:, 1]
+    return jnp.where(jnp.abs(dist[0] - dist[1]) < tie_m, jnp.argmax(left), jnp.argmin(dist)).astype(jnp.int32)
+
+
+def walk_on_swept(offs: jax.Array, user_pos: jax.Array, user_yaw: jax.Array, next_wp: jax.Array,
+                  sweep_deg: float, max_deg: float) -> jax.Array:
+    """(2,) bool: which side spots, ``offs`` (2, 2) [m] in the user's body frame, lie inside the turn a user at
+    ``user_pos`` [m] facing ``user_yaw`` [rad] makes onto the leg to ``next_wp`` [m], widened by ``sweep_deg``;
+    none when that turn exceeds ``max_deg`` either way (``DWAConfig.walk_on_sweep_deg``)."""
+    to = next_wp - user_pos
+    turn = wrap_angle(jnp.arctan2(to[1], to[0]) - user_yaw)  # from its facing
+    bearing = jnp.arctan2(offs[:, 1], offs[:, 0])  # the side spots from its facing
+    return ((bearing * turn > 0.0) & (jnp.abs(bearing) < jnp.abs(turn) + jnp.deg2rad(sweep_deg))
+            & (jnp.abs(turn) < jnp.deg2rad(max_deg)))
+
+
 def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: jax.Array, dt: jax.Array,
                robot_radius: jax.Array, person_radius: jax.Array, walls: jax.Array, wall_mask: jax.Array,
                disc_mask: jax.Array, window_half_m: jax.Array, acc_t_thresh: jax.Array,
@@ -142,13 +165,13 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
     t_speed = jnp.linalg.norm(t_vel)
     # the walking frame follows the direction of motion (the body yaw jitters at waypoints)
     t_yaw = jnp.where(t_speed > p.moving_mps, jnp.arctan2(t_vel[1], t_vel[0]), ppl.yaw[0])
-    offs, face = preferred_offsets(user_state, p.walk_behind_m, p.walk_side_m)
+    offs, face = preferred_offsets(user_state, p.walk_behind_m, p.walk_side_m, p.stand_behind_m, p.stand_side_m)
     lead = jnp.where(face, 0.0, p.lead_s)
     c, s = jnp.cos(t_yaw), jnp.sin(t_yaw)
     rot = jnp.array([[c, -s], [s, c]])
-    # the side is chosen once from the current pose (no chattering between the two lobes)
+    # the side is chosen once from the current pose (no chattering between the two lobes): the nearer one
     now_spots = t_pos + offs @ rot.T
-    side = jnp.argmin(jnp.linalg.norm(now_spots - pose[:2], axis=-1))
+    side = pick_side(pose, now_spots, p.side_tie_m)
     a, b = walls[:, :2], walls[:, 2:]
     ab = b - a
     discs = state.discs
@@ -192,6 +215,13 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
         # a spot is free when a robot disc there keeps spot_clear_m from walls and discs all the horizon;
         # take the nearer side if free, else the other side if free, else (walking) fall in behind
         free = jnp.min(static_clearance(spots), axis=-1) > p.spot_clear_m  # (3,)
+        if p.walk_on_sweep_deg > 0.0:
+            # sitting / talking: the side spot inside the user's turn onto its walk-on leg counts as blocked
+            tgt = state.target
+            mt = tgt.plan.shape[0]
+            nxt = tgt.plan[jnp.clip(jnp.minimum(tgt.idx + 1, tgt.plan_len - 1), 0, mt - 1)]
+            swept = walk_on_swept(offs, t_pos, ppl.yaw[0], nxt, p.walk_on_sweep_deg, p.walk_on_sweep_max_deg)
+            free = free & ~(face & jnp.concatenate([swept, jnp.zeros(1, bool)]))
         other = 1 - side
         pick = jnp.where(free[side], side, jnp.where(free[other], other, jnp.where(face, side, 2)))
         pick = jnp.where(p.fall_behind, pick, side)

@@ -37,13 +37,17 @@ class GeometricGains:
     stop_m: float = 0.4  # m, forward speed is zero when something is this near ahead
 
 
-def preferred_offsets(state_id: jax.Array, walk_behind_m: float = 0.2, walk_side_m: float = 0.7
+def preferred_offsets(state_id: jax.Array, walk_behind_m: float = 0.2, walk_side_m: float = 0.7,
+                      stand_behind_m: float | None = None, stand_side_m: float | None = None
                       ) -> tuple[jax.Array, jax.Array]:
     """Preferred offsets (2 sides, 2) in the target frame for a user state, and whether the robot should face
-    the target there (sitting / talking).  Walking / standing: ``(-walk_behind_m, +-walk_side_m)`` (default
-    the companion prior's lobes); sitting: 1.3 m at +-45 deg in front (eq. 6); talking: 1.0 m at +-90 deg
-    (eq. 7)."""
+    the target there (sitting / talking).  Walking: ``(-walk_behind_m, +-walk_side_m)`` (default the companion
+    prior's lobes); standing: ``(-stand_behind_m, +-stand_side_m)``, the walking spot where None; sitting:
+    1.3 m at +-45 deg in front (eq. 6); talking: 1.0 m at +-90 deg (eq. 7)."""
     walk = jnp.array([[-walk_behind_m, walk_side_m], [-walk_behind_m, -walk_side_m]])
+    sb = walk_behind_m if stand_behind_m is None else stand_behind_m
+    ss = walk_side_m if stand_side_m is None else stand_side_m
+    walk = jnp.where(state_id == UserState.STANDING, jnp.array([[-sb, ss], [-sb, -ss]]), walk)
     c = 1.3 / jnp.sqrt(2.0)
     sit = jnp.array([[c, c], [c, -c]])
     talk = jnp.array([[0.0, 1.0], [0.0, -1.0]])

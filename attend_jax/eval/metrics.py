@@ -101,6 +101,15 @@ def _by_target_speed(flag: dict[str, np.ndarray], excess: np.ndarray) -> dict[st
     return out
 
 
+def _zone_by_state(pc: dict[str, Any]) -> dict[str, float | None]:
+    """Per true user state: zone steps / steps of that state (None where there were none)."""
+    if "zone_steps_by_state" not in pc:
+        return {}
+    zone = np.asarray(pc["zone_steps_by_state"]).sum(0)
+    steps = np.asarray(pc["state_steps"]).sum(0)
+    return {UserState(i).name.lower(): (float(zone[i] / steps[i]) if steps[i] else None) for i in range(4)}
+
+
 def summarise_protocol(per_case: dict[str, Any], dt: float) -> dict[str, Any]:
     """The report of one protocol run (host side, JSON-ready; see the module docstring for each metric).
 
@@ -112,6 +121,9 @@ def summarise_protocol(per_case: dict[str, Any], dt: float) -> dict[str, Any]:
     over all episodes.  ``avg_reward``: mean over trials of the summed reward, total and per term.
     Pooled rates: ``intrusions_per_min`` = all intrusions / all episode minutes, ``intrusion_time_frac``,
     ``preferred_zone_frac`` = steps / all steps, ``mean_abs_jerk`` = |jerk| sums / all steps.
+    ``preferred_zone_frac_by_state``: per true user state of the target (walking, standing, sitting, talking),
+    the share of that state's steps with the robot in its zone (None for a state no episode reached); the
+    dwell state's entry is the issue's "time in the zone during the dwell".
     """
     pc = jax.device_get(per_case)
     means = summarise(per_case)  # the learner's means: return and term/<name>
@@ -142,6 +154,7 @@ def summarise_protocol(per_case: dict[str, Any], dt: float) -> dict[str, Any]:
         "intrusions_per_min": float(np.asarray(pc["intrusions"]).sum() / minutes),
         "intrusion_time_frac": float(np.asarray(pc["intrusion_steps"]).sum() / steps),
         "preferred_zone_frac": float(np.asarray(pc["zone_steps"]).sum() / steps),
+        "preferred_zone_frac_by_state": _zone_by_state(pc),
         "mean_abs_jerk": {"linear_m_s3": float(jerk[0]), "angular_rad_s3": float(jerk[1])},
         "collision_with": {name: int(((np.asarray(pc["collision_with"]) == i) & flag["collision"]).sum())
                            for i, name in enumerate(COLLISION_KINDS) if name != "none"},

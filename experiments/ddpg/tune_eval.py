@@ -45,7 +45,8 @@ def main() -> None:
     per_case = proto.run(*proto.reset(jnp.arange(args.first, args.first + args.trials, dtype=jnp.int32)))
     rep = proto.report(per_case)
     keep = {k: rep[k] for k in ("scenario", "world", "trials", "goal", "collision", "lost", "time_limit",
-                                "avg_duration_all_s", "avg_reward", "preferred_zone_frac", "collision_with")}
+                                "avg_duration_all_s", "avg_reward", "preferred_zone_frac",
+                                "preferred_zone_frac_by_state", "collision_with", "failures_by_phase")}
     keep["first_case"] = args.first
     keep["wall_s"] = round(time.perf_counter() - t0, 1)
     print(json.dumps({"policy": args.policy, **keep}))

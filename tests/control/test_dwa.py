@@ -162,3 +162,57 @@ def test_dwa_section_bad_values_name_the_key() -> None:
                       (["dwa.horizon=3"], "dwa.horizon"), (["dwa.sf_route=true"], "dwa.sf_route")):
         with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
             make_env(load_config("configs/walk.yaml", sets))
+
+
+def test_pick_side_nearer_or_robot_left_near_a_tie() -> None:
+    from attend_jax.control.dwa import pick_side
+
+    spots = jnp.array([[1.0, 1.0], [1.0, -1.0]], jnp.float32)  # one spot each side of the x axis
+    on_axis = jnp.array([0.0, 0.0, 0.0], jnp.float32)  # facing +x: spot 0 is on the robot's left
+    assert int(pick_side(on_axis, spots, 0.5)) == 0
+    assert int(pick_side(on_axis.at[2].set(jnp.pi), spots, 0.5)) == 1  # facing -x: spot 1 is on its left
+    off = jnp.array([0.0, -0.1, 0.0], jnp.float32)  # 0.1 m towards spot 1: |d0 - d1| ~ 0.14 m
+    assert int(pick_side(off, spots, 0.0)) == 1  # no tie margin: the nearer one
+    assert int(pick_side(off, spots, 0.5)) == 0  # inside the margin: the robot's left
+    far = jnp.array([0.0, -0.8, 0.0], jnp.float32)  # |d0 - d1| ~ 1.2 m: the nearer one whatever the margin
+    assert int(pick_side(far, spots, 0.5)) == 1
+
+
+def test_walk_on_swept_marks_the_spot_inside_the_users_turn() -> None:
+    from attend_jax.control.dwa import walk_on_swept
+
+    sit = jnp.array([[0.92, 0.92], [0.92, -0.92]], jnp.float32)  # +-45 deg in front (user frame)
+    user, yaw = jnp.zeros(2, jnp.float32), jnp.float32(0.0)
+    # next waypoint 120 deg to the user's left: it turns left through the +45 deg spot
+    left = jnp.array([np.cos(np.radians(120.0)), np.sin(np.radians(120.0))], jnp.float32) * 3.0
+    assert np.asarray(walk_on_swept(sit, user, yaw, left, 15.0, 160.0)).tolist() == [True, False]
+    assert np.asarray(walk_on_swept(sit, user, yaw, left * jnp.array([1.0, -1.0]), 15.0, 160.0)).tolist() == [
+        False, True]
+    # straight ahead: the user walks out between the two spots
+    assert np.asarray(walk_on_swept(sit, user, yaw, jnp.array([3.0, 0.0]), 15.0, 160.0)).tolist() == [False, False]
+    # 35 deg right: the margin of 15 deg reaches the -45 deg spot
+    right35 = jnp.array([np.cos(np.radians(-35.0)), np.sin(np.radians(-35.0))], jnp.float32) * 3.0
+    assert np.asarray(walk_on_swept(sit, user, yaw, right35, 15.0, 160.0)).tolist() == [False, True]
+    assert np.asarray(walk_on_swept(sit, user, yaw, right35, 5.0, 160.0)).tolist() == [False, False]
+    # a reversal (the talking user walks back): either way round, so neither side is blocked
+    assert np.asarray(walk_on_swept(sit, user, yaw, jnp.array([-3.0, 0.1]), 15.0, 160.0)).tolist() == [False, False]
+    # the rotated frame: the same turn for a user facing +y
+    rot = jnp.array([[0.0, -1.0], [1.0, 0.0]], jnp.float32)
+    assert np.asarray(walk_on_swept(sit, user, jnp.float32(np.pi / 2), rot @ left, 15.0, 160.0)).tolist() == [
+        True, False]
+
+
+def test_standing_spot_is_its_own_and_defaults_to_the_walking_one() -> None:
+    from attend_jax.control.geometric import preferred_offsets
+    from attend_jax.user_state import UserState
+
+    offs, face = preferred_offsets(jnp.int32(UserState.STANDING), 0.9, 0.0, 0.3, 0.8)
+    np.testing.assert_allclose(np.asarray(offs), [[-0.3, 0.8], [-0.3, -0.8]], atol=1e-6)
+    assert not bool(face)
+    offs, _ = preferred_offsets(jnp.int32(UserState.WALKING), 0.9, 0.0, 0.3, 0.8)
+    np.testing.assert_allclose(np.asarray(offs), [[-0.9, 0.0], [-0.9, 0.0]], atol=1e-6)
+    offs, _ = preferred_offsets(jnp.int32(UserState.STANDING), 0.2, 0.7)  # no standing spot: the walking one
+    np.testing.assert_allclose(np.asarray(offs), [[-0.2, 0.7], [-0.2, -0.7]], atol=1e-6)
+    offs, face = preferred_offsets(jnp.int32(UserState.TALKING), 0.9, 0.0, 0.3, 0.8)
+    np.testing.assert_allclose(np.asarray(offs), [[0.0, 1.0], [0.0, -1.0]], atol=1e-6)
+    assert bool(face)
