@@ -8,7 +8,8 @@ observation (e.g. the LDM).  Each iteration:
 1. roll out ``n_envs`` training envs (the training world, auto-reset) for ``rollout_steps`` steps; at every
    step each env is driven by the teacher with probability ``beta`` and by the student otherwise
    (``beta = beta0 * beta_decay ** iteration``), and the teacher's action is recorded as the label of the
-   visited observation either way: the student's own mistakes get labelled;
+   visited observation either way: the student's own mistakes get labelled.  With ``teacher_noise`` the
+   teacher's command carries a smooth (OU) noise on the steps it drives, while its label stays clean (DART);
 2. add the (observation, label) pairs to an aggregated dataset (a device ring of ``dataset_size``
    observations in the replay's compact uint8 form);
 3. take ``updates_per_iter`` Adam steps of the mean squared error between the student's action and the label
@@ -26,6 +27,7 @@ run (``train.init_actor``), so that the RL fine-tune starts from a policy that a
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -58,6 +60,14 @@ class DaggerSettings(ImitationConfig):
         if self.iterations < 1:
             raise TrainError(f"{where} iterations must be >= 1, got {self.iterations}")
         super().check(where)
+
+
+def ou_coefficients(dt: float, std: float, corr_s: float) -> tuple[float, float]:
+    """The discrete OU process ``n <- (1 - theta) n + kick * N(0, 1)`` per env step of ``dt`` [s] whose
+    stationary std is ``std`` and whose correlation time is ``corr_s`` [s] (lag-k autocorrelation
+    ``(1 - theta) ** k``): returns ``(theta, kick)``."""
+    theta = min(dt / corr_s, 1.0)
+    return theta, std * math.sqrt(theta * (2.0 - theta))
 
 
 def run_dagger(cfg: Any, env: Any, params: Any, eval_env: Any, eval_params: Any, s: ImitationConfig,
@@ -94,24 +104,29 @@ def run_dagger(cfg: Any, env: Any, params: Any, eval_env: Any, eval_params: Any,
     def expert(st: Any, kind: str = tc.expert) -> jax.Array:
         return jax.vmap(lambda si: env.expert_action(si, params, kind))(st)
 
+    theta, kick = ou_coefficients(float(params.physics.sim.dt), s.teacher_noise, s.teacher_noise_corr_s)
+
     @jax.jit
-    def rollout(actor_p: Any, obs: jax.Array, st: Any, key: jax.Array, beta: jax.Array) -> tuple:
+    def rollout(actor_p: Any, obs: jax.Array, st: Any, noise: jax.Array, key: jax.Array, beta: jax.Array) -> tuple:
         def body(c: tuple, k: jax.Array) -> tuple:
-            obs, st = c
+            obs, st, noise = c
             k_mix, k_env = jax.random.split(k)
             a_exp = expert(st)
             lab = expert(st, s.label) if s.label and s.label != tc.expert else a_exp
             a_stu = actor.apply(actor_p, obs)
             use_exp = jax.random.uniform(k_mix, (e,)) < beta
+            if s.teacher_noise > 0.0:  # static; without noise the keys are those of a run before the knob
+                noise = (1.0 - theta) * noise + kick * jax.random.normal(jax.random.fold_in(k, 1), noise.shape)
+                a_exp = jnp.clip(a_exp + noise, -1.0, 1.0)
             act = jnp.where(use_exp[:, None], a_exp, a_stu)
             nobs, nst, _, term, trunc, info = env.step_batch(env_keys(jax.random.key_data(k_env), e), st, act,
                                                              params)
             rec = {"obs": replay.quantise(obs, kind), "label": lab, "done": term | trunc,
                    **{o: info[o] & (term | trunc) for o in ("success", "collision", "lost")}}
-            return (nobs, nst), rec
+            return (nobs, nst, noise), rec
 
-        (obs, st), rec = jax.lax.scan(body, (obs, st), jax.random.split(key, t_roll))
-        return obs, st, rec
+        (obs, st, noise), rec = jax.lax.scan(body, (obs, st, noise), jax.random.split(key, t_roll))
+        return obs, st, noise, rec
 
     @jax.jit
     def insert(data_obs: jax.Array, data_lab: jax.Array, new_obs: jax.Array, new_lab: jax.Array,
@@ -143,6 +158,7 @@ def run_dagger(cfg: Any, env: Any, params: Any, eval_env: Any, eval_params: Any,
                                                  ev.training_case_ids(cfg),
                                                  ev.episode_step_limit(eval_env, cfg)))
     ptr, count = 0, 0
+    noise = jnp.zeros((e, env.action_size), jnp.float32)
     t0 = time.perf_counter()
     env_steps = 0
     line: dict[str, Any] = {}
@@ -150,7 +166,7 @@ def run_dagger(cfg: Any, env: Any, params: Any, eval_env: Any, eval_params: Any,
         beta = s.beta0 * s.beta_decay ** it
         key, k_roll, k_fit = jax.random.split(key, 3)
         t_a = time.perf_counter()
-        obs, st, rec = rollout(actor_p, obs, st, k_roll, jnp.float32(beta))
+        obs, st, noise, rec = rollout(actor_p, obs, st, noise, k_roll, jnp.float32(beta))
         flat_obs = rec["obs"].reshape((-1, *shape))
         flat_lab = rec["label"].reshape((-1, env.action_size))
         data_obs, data_lab = insert(data_obs, data_lab, flat_obs, flat_lab, jnp.int32(ptr))

@@ -10,14 +10,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from attend_jax.agents.dagger import DaggerSettings, train_dagger
+from attend_jax.agents.dagger import DaggerSettings, ou_coefficients, train_dagger
 from attend_jax.agents.ddpg.train import TrainError
 from attend_jax.config import load_config
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-@pytest.mark.parametrize("bad", [dict(iterations=0), dict(beta0=1.5), dict(lr=0.0), dict(rollout_steps=0)])
+@pytest.mark.parametrize("bad", [dict(iterations=0), dict(beta0=1.5), dict(lr=0.0), dict(rollout_steps=0),
+                                 dict(teacher_noise=-0.1), dict(teacher_noise_corr_s=0.0)])
 def test_settings_are_checked(bad: dict) -> None:
     DaggerSettings().check()  # the stand-alone defaults are valid, so each error below is the bad knob's
     with pytest.raises(TrainError, match=next(iter(bad))):
@@ -53,3 +54,20 @@ def test_tiny_run_fits_labels_and_exports(tmp_path: Path) -> None:
     # the saved config is the whole run config, loadable as such
     assert load_config(tmp_path / "config.yaml") == cfg
     assert json.loads((tmp_path / "dagger.json").read_text())["iterations"] == 3
+
+
+def test_teacher_noise_has_the_stationary_std_and_correlation_time_asked_for() -> None:
+    # simulate the discrete process with numpy: std 0.2, correlation time 1 s at dt 0.1 s
+    theta, kick = ou_coefficients(0.1, 0.2, 1.0)
+    assert theta == pytest.approx(0.1)
+    rng = np.random.default_rng(0)
+    n, rows = np.zeros(2000), []  # 2,000 independent processes, 600 steps
+    for _ in range(600):
+        n = (1.0 - theta) * n + kick * rng.standard_normal(n.size)
+        rows.append(n)
+    tail = np.stack(rows)[200:]  # past the start-up transient (20 correlation times)
+    assert tail.std() == pytest.approx(0.2, rel=0.03)
+    lag = 10
+    r = np.mean(tail[lag:] * tail[:-lag]) / tail.var()
+    assert r == pytest.approx(0.9 ** lag, abs=0.03)  # (1 - theta) ** k: ~e^-1 after one correlation time
+    assert ou_coefficients(0.1, 0.3, 0.05) == (1.0, pytest.approx(0.3))  # shorter than a step: white noise

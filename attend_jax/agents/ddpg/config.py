@@ -33,6 +33,11 @@ class ImitationConfig:
     # velocity, which a memoryless student can infer from its observation (see attend_jax.control.dwa)
     label: str = ""
     eval_every: Annotated[int, Ge(0)] = 1  # iterations between in-training evaluations, and after the last (0 = none)
+    # action units (of [-1, 1]), stationary std of a smooth noise added to the teacher's command on the steps it
+    # drives (DART, Laskey et al. 2017): the rollouts leave the teacher's path and the labels (the clean teacher
+    # action) show the way back.  0 = none
+    teacher_noise: Annotated[float, Ge(0.0)] = 0.0
+    teacher_noise_corr_s: Annotated[float, Gt(0.0)] = 1.0  # s, correlation time of that noise (an OU process)
 
     def validate(self, where: str = "train.imitation") -> None:
         """Raise ``ConfigError`` (one line, naming the key) on an unknown label."""
