@@ -87,6 +87,10 @@ perception:
   tracker: ema
   accel_std: 1.0
   init_vel_std: 1.0
+classifier:
+  temporal: true
+  switch_prob: 0.05
+  emission: sim
 obs:
   kind: ldm
   resolution: 50
@@ -102,6 +106,7 @@ obs:
   ego_segments: 5
   route_hint: false
   route_hint_m: 3.0
+  edt: auto
 reward:
   w_position: 1.0
   w_trans_acc: 1.0
@@ -160,6 +165,8 @@ train:
     lr: 0.001
     label: dwa_goal
     eval_every: 0
+    teacher_noise: 0.0
+    teacher_noise_corr_s: 1.0
   learner_reward:
     w_position: 1.0
     w_trans_acc: 0.3
@@ -193,6 +200,8 @@ dwa:
   w_acc: 0.3
   walk_behind_m: 0.9
   walk_side_m: 0.0
+  stand_behind_m: 0.3
+  stand_side_m: 0.8
   lead_s: 0.3
   moving_mps: 0.3
   plan_aware: true
@@ -201,3 +210,6 @@ dwa:
   fall_behind: true
   spot_clear_m: 0.1
   behind_m: 0.9
+  side_tie_m: 0.5
+  walk_on_sweep_deg: 15.0
+  walk_on_sweep_max_deg: 160.0

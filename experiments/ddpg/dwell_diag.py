@@ -1,0 +1,152 @@
+"""Why the dwell-state students do not wait in their zone: two measurements on the TRAINING world (env1).
+
+    python experiments/ddpg/dwell_diag.py labels --policy DIR --scenario talk [--beta 1.0] [--set k=v ...]
+    python experiments/ddpg/dwell_diag.py fit --scenario talk [--nets conv_small] [--updates 4000] [--set k=v ...]
+
+``labels``: 128 envs of ``configs/<scenario>.yaml`` (its training world) for 600 steps, driven by the DWA with
+probability ``--beta`` per step and by the student otherwise (as a DAgger iteration); prints, per true user
+state, the student's squared error against the teacher's goal-velocity label, and, for the dwell state, the
+mean label and student command by where the robot stands in the user's body frame (behind, in front, at the
+left or right side spot) and by distance.
+
+``fit``: the teacher alone drives 64 envs for 600 steps; a fresh actor of each ``--nets`` is fitted on the
+first 52 envs' (observation, label) pairs and scored on the other 12: the error per state and at the side
+spots, and its mean forward command there against the label's.  This asks whether one frame of the robot's
+view can tell a dwell from a walk, apart from the DAgger data.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+
+def _rollout(cfg, n_envs: int, steps: int, beta: float, apply=None):
+    import jax
+    import jax.numpy as jnp
+
+    from attend_jax.env.env import make_env
+
+    env, params = make_env(cfg)
+    obs, st = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(jax.random.split(jax.random.key(5), n_envs), params)
+
+    @jax.jit
+    def step(obs, st, k):
+        lab = jax.vmap(lambda s: env.expert_action(s, params, "dwa_goal"))(st)
+        act = jax.vmap(lambda s: env.expert_action(s, params, "dwa"))(st)
+        stu = apply(obs) if apply is not None else jnp.zeros_like(act)
+        if apply is not None:
+            use = jax.random.uniform(jax.random.fold_in(k, 7), (n_envs,)) < beta
+            act = jnp.where(use[:, None], act, stu)
+        nobs, nst, *_ = env.step_batch(jax.random.split(k, n_envs), st, act, params)
+        p, rp = st.people, st.robot.pose
+        d = rp[:, :2] - p.pos[:, 0]
+        c, s = jnp.cos(p.yaw[:, 0]), jnp.sin(p.yaw[:, 0])
+        rel = jnp.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], -1)  # robot in the user's frame
+        return nobs, nst, (obs.astype(jnp.float16), lab, stu, st.target.user_state, rel)
+
+    rec, k = [], jax.random.key(1)
+    for _ in range(steps):
+        k, kk = jax.random.split(k)
+        obs, st, r = step(obs, st, kk)
+        rec.append(jax.device_get(r))
+    return [np.stack([r[i] for r in rec], 1) for i in range(5)]  # each (E, T, ...)
+
+
+def _bins(lab: np.ndarray, stu: np.ndarray, rel: np.ndarray) -> None:
+    x, y = rel[:, 0], rel[:, 1]
+    for name, sel in [("behind, |y| < 0.3 m", (x < -0.3) & (np.abs(y) < 0.3)),
+                      ("in front, |y| < 0.3 m", (x > 0.3) & (np.abs(y) < 0.3)),
+                      ("left side, y > 0.6 m", y > 0.6), ("right side, y < -0.6 m", y < -0.6)]:
+        if sel.any():
+            print(f"  {name:24s} n {sel.sum():6d}  label {lab[sel].mean(0).round(2)}  student {stu[sel].mean(0).round(2)}")
+    d = np.hypot(x, y)
+    for lo, hi in [(0, 0.7), (0.7, 0.9), (0.9, 1.1), (1.1, 1.5)]:
+        sel = (d >= lo) & (d < hi)
+        if sel.any():
+            print(f"  distance {lo}-{hi} m n {sel.sum():6d}  label v {lab[sel, 0].mean():+.2f}  student v {stu[sel, 0].mean():+.2f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("mode", choices=["labels", "fit"])
+    ap.add_argument("--policy", help="labels: the exported student")
+    ap.add_argument("--scenario", default="talk", choices=["stand", "sit", "talk"])
+    ap.add_argument("--beta", type=float, default=1.0, help="labels: probability that the teacher drives a step")
+    ap.add_argument("--nets", default="conv_small", help="fit: comma-separated network names")
+    ap.add_argument("--updates", type=int, default=4000, help="fit: Adam steps (batch 256, lr 1e-3)")
+    ap.add_argument("--set", action="append", default=[])
+    args = ap.parse_args()
+    from attend_jax.config import load_config
+
+    cfg = load_config(f"configs/{args.scenario}.yaml", args.set)
+    dwell = {"stand": 1, "sit": 2, "talk": 3}[args.scenario]
+    if args.mode == "labels":
+        if not args.policy:
+            sys.exit("error: labels needs --policy DIR")
+        from attend_jax.policy_io.load import exported_actor
+
+        _, apply = exported_actor(args.policy)
+        _, lab, stu, us, rel = _rollout(cfg, 128, 600, args.beta, apply)
+        lab, stu, us, rel = lab.reshape(-1, 2), stu.reshape(-1, 2), us.reshape(-1), rel.reshape(-1, 2)
+        for s_ in np.unique(us):
+            m = us == s_
+            print(f"state {s_}: steps {m.sum()}, student squared error {((stu[m] - lab[m]) ** 2).sum(-1).mean():.3f}")
+        m = us == dwell
+        print(f"dwell state {dwell}, by the robot's place in the user's frame:")
+        _bins(lab[m], stu[m], rel[m])
+        return
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    from attend_jax.agents.networks import Actor, get_spec
+
+    obs, lab, _, us, rel = _rollout(cfg, 64, 600, 1.0)
+    shape = obs.shape[2:]
+    o_tr, l_tr = jnp.asarray(obs[:52].reshape(-1, *shape)), jnp.asarray(lab[:52].reshape(-1, 2))
+    o_te, l_te = obs[52:].reshape(-1, *shape), lab[52:].reshape(-1, 2)
+    u_te, r_te = us[52:].reshape(-1), rel[52:].reshape(-1, 2)
+    spot = (u_te == dwell) & (np.abs(r_te[:, 1]) > 0.6)
+    print(f"train {o_tr.shape[0]} samples, test {o_te.shape[0]}, dwell-state test steps at a side spot {spot.sum()}")
+    for net in args.nets.split(","):
+        actor = Actor(get_spec(net, shape))
+        p = actor.init(jax.random.key(0), jnp.zeros((1, *shape)))
+        opt = optax.adam(1e-3)
+        o_state = opt.init(p)
+
+        @functools.partial(jax.jit, static_argnums=(3, 4))
+        def fit(p, o_state, key, actor=actor, opt=opt):
+            def body(c, k):
+                p, o = c
+                idx = jax.random.randint(k, (256,), 0, o_tr.shape[0])
+                loss, g = jax.value_and_grad(lambda q: jnp.mean(jnp.sum(
+                    (actor.apply(q, o_tr[idx].astype(jnp.float32)) - l_tr[idx]) ** 2, -1)))(p)
+                u, o = opt.update(g, o, p)
+                return (optax.apply_updates(p, u), o), loss
+
+            (p, o_state), losses = jax.lax.scan(body, (p, o_state), jax.random.split(key, 500))
+            return p, o_state, losses.mean()
+
+        t0, key = time.perf_counter(), jax.random.key(2)
+        for _ in range(max(args.updates // 500, 1)):
+            key, kk = jax.random.split(key)
+            p, o_state, loss = fit(p, o_state, kk)
+        pred = np.concatenate([np.asarray(actor.apply(p, jnp.asarray(o_te[j:j + 2048]).astype(jnp.float32)))
+                               for j in range(0, len(o_te), 2048)])
+        err = ((pred - l_te) ** 2).sum(-1)
+        per = {int(s_): round(float(err[u_te == s_].mean()), 3) for s_ in np.unique(u_te)}
+        print(f"{net}: train loss {float(loss):.3f}, test error {err.mean():.3f} by state {per}; at the side spots "
+              f"error {err[spot].mean():.3f}, forward command {pred[spot, 0].mean():+.3f} against the label's "
+              f"{l_te[spot, 0].mean():+.3f} ({time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
