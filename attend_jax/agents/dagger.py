@@ -104,7 +104,8 @@ def run_dagger(cfg: Any, env: Any, params: Any, eval_env: Any, eval_params: Any,
     def expert(st: Any, kind: str = tc.expert) -> jax.Array:
         return jax.vmap(lambda si: env.expert_action(si, params, kind))(st)
 
-    theta, kick = ou_coefficients(float(params.physics.sim.dt), s.teacher_noise, s.teacher_noise_corr_s)
+    theta, kick = (ou_coefficients(float(params.physics.sim.dt), s.teacher_noise, s.teacher_noise_corr_s)
+                   if s.teacher_noise > 0.0 else (0.0, 0.0))
 
     @jax.jit
     def rollout(actor_p: Any, obs: jax.Array, st: Any, noise: jax.Array, key: jax.Array, beta: jax.Array) -> tuple:
