@@ -49,7 +49,7 @@ import jax.numpy as jnp
 from attend_jax.config import DWAConfig
 from attend_jax.control.geometric import preferred_offsets
 from attend_jax.sim.params import EnvStatic
-from attend_jax.sim.robot import unicycle_step, wrap_angle
+from attend_jax.sim.robot import to_body_frame, unicycle_step, wrap_angle
 from attend_jax.sim.scenarios import PH_WALK
 from attend_jax.sim.types import EnvState, TargetState
 
@@ -102,9 +102,8 @@ def pick_side(pose: jax.Array, spots: jax.Array, tie_m: float) -> jax.Array:
     """() int32: which of the two side ``spots`` (2, 2) [m, world] the robot at ``pose`` (3,) heads for: the
     nearer one, or, when their distances differ by less than ``tie_m`` [m], the one further to the robot's left
     (``DWAConfig.side_tie_m``)."""
-    rel = spots - pose[:2]
-    dist = jnp.linalg.norm(rel, axis=-1)
-    left = -jnp.sin(pose[2]) * rel[:, 0] + jnp.cos(pose[2]) * rel[:, 1]
+    dist = jnp.linalg.norm(spots - pose[:2], axis=-1)
+    left = to_body_frame(spots, pose)[:, 1]  # how far to the robot's left
     return jnp.where(jnp.abs(dist[0] - dist[1]) < tie_m, jnp.argmax(left), jnp.argmin(dist)).astype(jnp.int32)
 
 

@@ -40,7 +40,8 @@ and the commands step by step.
   state and over all: ``changes``, ``switched``, ``never`` (split into ``never_superseded``: the true state
   changed again first, and ``never_episode_ended``), ``mean_s`` / ``median_s`` / ``max_s`` of the switched ones.  At most
   :data:`MAX_CHANGES` changes per episode are recorded (``overflow`` counts the rest);
-- ``preferred_zone_frac_by_state``: per true state, steps with the robot in that state's preferred zone
+- and, as in every protocol report (:func:`attend_jax.eval.metrics.summarise_protocol`),
+  ``preferred_zone_frac_by_state``: per true state, steps with the robot in that state's preferred zone
   (:func:`attend_jax.eval.metrics.in_preferred_zone`) / steps in that state.
 
 The case list is tagged ``adaptive`` (:data:`attend_jax.eval.cases.ADAPTIVE_TAG`).
@@ -357,7 +358,6 @@ def summarise_adaptive(per_case: dict[str, Any], dt: float) -> dict[str, Any]:
                 "never_superseded": int((never & later).sum()), "never_episode_ended": int((never & ~later).sum()),
                 **_stats(ok)}
 
-    zone, steps = np.asarray(pc["zone_steps_by_state"]).sum(0), np.asarray(pc["state_steps"]).sum(0)
     return {
         "classification": {
             "states": cols, "confusion": {s: {c: int(conf[i, j]) for j, c in enumerate(cols)}
@@ -373,8 +373,6 @@ def summarise_adaptive(per_case: dict[str, Any], dt: float) -> dict[str, Any]:
             **{s: delays(used & (cs == i)) for i, s in enumerate(STATE_LABELS)},
             "all": delays(used), "overflow": int(np.maximum(n - MAX_CHANGES, 0).sum()),
         },
-        "preferred_zone_frac_by_state": {s: (float(zone[i] / steps[i]) if steps[i] else None)
-                                         for i, s in enumerate(STATE_LABELS)},
     }
 
 

@@ -18,7 +18,6 @@ view can tell a dwell from a walk, apart from the DAgger data.
 from __future__ import annotations
 
 import argparse
-import functools
 import sys
 import time
 from pathlib import Path
@@ -33,6 +32,7 @@ def _rollout(cfg, n_envs: int, steps: int, beta: float, apply=None):
     import jax.numpy as jnp
 
     from attend_jax.env.env import make_env
+    from attend_jax.reward.rewards import body_frame_position
 
     env, params = make_env(cfg)
     obs, st = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(jax.random.split(jax.random.key(5), n_envs), params)
@@ -46,10 +46,7 @@ def _rollout(cfg, n_envs: int, steps: int, beta: float, apply=None):
             use = jax.random.uniform(jax.random.fold_in(k, 7), (n_envs,)) < beta
             act = jnp.where(use[:, None], act, stu)
         nobs, nst, *_ = env.step_batch(jax.random.split(k, n_envs), st, act, params)
-        p, rp = st.people, st.robot.pose
-        d = rp[:, :2] - p.pos[:, 0]
-        c, s = jnp.cos(p.yaw[:, 0]), jnp.sin(p.yaw[:, 0])
-        rel = jnp.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], -1)  # robot in the user's frame
+        rel = jax.vmap(body_frame_position)(st.robot.pose, st.people.pos[:, 0], st.people.yaw[:, 0])
         return nobs, nst, (obs.astype(jnp.float16), lab, stu, st.target.user_state, rel)
 
     rec, k = [], jax.random.key(1)
@@ -72,6 +69,35 @@ def _bins(lab: np.ndarray, stu: np.ndarray, rel: np.ndarray) -> None:
         sel = (d >= lo) & (d < hi)
         if sel.any():
             print(f"  distance {lo}-{hi} m n {sel.sum():6d}  label v {lab[sel, 0].mean():+.2f}  student v {stu[sel, 0].mean():+.2f}")
+
+
+def _fit(actor, o_tr, l_tr, updates: int, chunk: int = 500):
+    """A fresh ``actor`` fitted by Adam (lr 1e-3, batch 256) on (o_tr, l_tr): its params and last mean loss."""
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    p = actor.init(jax.random.key(0), jnp.zeros((1, *o_tr.shape[1:])))
+    opt = optax.adam(1e-3)
+
+    @jax.jit
+    def steps(p, o_state, key):
+        def body(c, k):
+            p, o = c
+            idx = jax.random.randint(k, (256,), 0, o_tr.shape[0])
+            loss, g = jax.value_and_grad(lambda q: jnp.mean(jnp.sum(
+                (actor.apply(q, o_tr[idx].astype(jnp.float32)) - l_tr[idx]) ** 2, -1)))(p)
+            u, o = opt.update(g, o, p)
+            return (optax.apply_updates(p, u), o), loss
+
+        (p, o_state), losses = jax.lax.scan(body, (p, o_state), jax.random.split(key, chunk))
+        return p, o_state, losses.mean()
+
+    o_state, key, loss = opt.init(p), jax.random.key(2), jnp.nan
+    for _ in range(max(updates // chunk, 1)):
+        key, kk = jax.random.split(key)
+        p, o_state, loss = steps(p, o_state, kk)
+    return p, loss
 
 
 def main() -> None:
@@ -103,9 +129,7 @@ def main() -> None:
         print(f"dwell state {dwell}, by the robot's place in the user's frame:")
         _bins(lab[m], stu[m], rel[m])
         return
-    import jax
     import jax.numpy as jnp
-    import optax
 
     from attend_jax.agents.networks import Actor, get_spec
 
@@ -118,27 +142,8 @@ def main() -> None:
     print(f"train {o_tr.shape[0]} samples, test {o_te.shape[0]}, dwell-state test steps at a side spot {spot.sum()}")
     for net in args.nets.split(","):
         actor = Actor(get_spec(net, shape))
-        p = actor.init(jax.random.key(0), jnp.zeros((1, *shape)))
-        opt = optax.adam(1e-3)
-        o_state = opt.init(p)
-
-        @functools.partial(jax.jit, static_argnums=(3, 4))
-        def fit(p, o_state, key, actor=actor, opt=opt):
-            def body(c, k):
-                p, o = c
-                idx = jax.random.randint(k, (256,), 0, o_tr.shape[0])
-                loss, g = jax.value_and_grad(lambda q: jnp.mean(jnp.sum(
-                    (actor.apply(q, o_tr[idx].astype(jnp.float32)) - l_tr[idx]) ** 2, -1)))(p)
-                u, o = opt.update(g, o, p)
-                return (optax.apply_updates(p, u), o), loss
-
-            (p, o_state), losses = jax.lax.scan(body, (p, o_state), jax.random.split(key, 500))
-            return p, o_state, losses.mean()
-
-        t0, key = time.perf_counter(), jax.random.key(2)
-        for _ in range(max(args.updates // 500, 1)):
-            key, kk = jax.random.split(key)
-            p, o_state, loss = fit(p, o_state, kk)
+        t0 = time.perf_counter()
+        p, loss = _fit(actor, o_tr, l_tr, args.updates)
         pred = np.concatenate([np.asarray(actor.apply(p, jnp.asarray(o_te[j:j + 2048]).astype(jnp.float32)))
                                for j in range(0, len(o_te), 2048)])
         err = ((pred - l_te) ** 2).sum(-1)

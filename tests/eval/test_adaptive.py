@@ -182,8 +182,8 @@ def test_report_has_the_protocol_columns_and_the_adaptive_sections(traced: dict,
     d = sec["switch_delays"]["all"]
     assert d["changes"] == d["switched"] + d["never"] and d["never"] == d["never_superseded"] + d["never_episode_ended"]
     assert d["changes"] == int(np.sum(pc["n_changes"]))
-    assert set(sec["preferred_zone_frac_by_state"]) == {"walking", "standing", "sitting", "talking"}
     base = summarise_protocol(pc, 0.1)
+    assert set(base["preferred_zone_frac_by_state"]) == {"walking", "standing", "sitting", "talking"}
     assert base["preferred_zone_frac"] == pytest.approx(
         np.sum(pc["zone_steps_by_state"]) / max(np.sum(pc["state_steps"]), 1))
     rates = sec["classification"]["evidence_rates"]

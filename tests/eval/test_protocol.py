@@ -78,6 +78,16 @@ def _per_case() -> dict:
     }
 
 
+def test_zone_share_per_true_state_from_hand_made_counts():
+    pc = {**_per_case(), "zone_steps_by_state": np.array([[40, 10, 0, 0], [0, 0, 0, 0], [5, 0, 0, 0], [100, 0, 133, 0]],
+                                                        np.int32),
+          "state_steps": np.array([[80, 20, 0, 0], [20, 0, 0, 0], [5, 0, 0, 0], [300, 0, 151, 0]], np.int32)}
+    z = summarise_protocol(pc, dt=0.1)["preferred_zone_frac_by_state"]
+    assert z == {"walking": pytest.approx(145 / 405), "standing": pytest.approx(0.5),
+                 "sitting": pytest.approx(133 / 151), "talking": None}  # no step talking: None, not 0
+    assert summarise_protocol(_per_case(), dt=0.1)["preferred_zone_frac_by_state"] == {}  # counts not recorded
+
+
 def test_summary_from_hand_made_cases():
     r = summarise_protocol(_per_case(), dt=0.1)
     assert (r["trials"], r["goal"], r["collision"], r["lost"], r["collision_and_lost"]) == (4, 1, 2, 1, 1)
