@@ -76,3 +76,12 @@ class DWAConfig:
     # sitting goals with 0 collisions with the user at 15 deg, against 71 and 19 with it off
     walk_on_sweep_deg: float = 15.0
     walk_on_sweep_max_deg: float = 160.0  # deg
+    # deg (plan-aware).  Standing / sitting / talking: the way round the user to its side spot.  A robot whose bearing from
+    # the user differs from the spot's by more than orbit_lead_deg aims (position term) at the point
+    # orbit_lead_deg further round from its own bearing, towards the spot the shorter way, at the spot's
+    # distance from the user: a carrot that leads it round on that circle.  Without it the teacher, straight
+    # behind a talking user, finds no candidate of its horizon that reaches the side without closing on the user
+    # (or behind a standing one, short of the standing spot) and stays there, which is where its students wait
+    # and where the user walks into them when the dwell ends.
+    # 0 is off: the spot itself, from everywhere
+    orbit_lead_deg: float = 0.0

@@ -15,7 +15,8 @@ People prediction (the ``dwa`` config section, :class:`attend_jax.config.DWAConf
 with the robot driving on at its current command), so a walker's push on the target is seen coming; with
 ``plan_aware`` only, the target walks its plan and the others keep their velocity; with neither, everybody
 keeps their velocity.  Of the two side spots the teacher takes the nearer one, or near a tie the one to the
-robot's left (``side_tie_m``); a side spot blocked by a wall or a static disc, or (sitting / talking) lying in
+robot's left (``side_tie_m``), reached (standing / sitting / talking) by way of a carrot that leads the robot round the user
+on the spot's circle (``orbit_lead_deg``); a side spot blocked by a wall or a static disc, or (sitting / talking) lying in
 the turn the user makes onto its next leg when the dwell ends (``walk_on_sweep_deg``), is given up for the
 other side, else the spot straight behind the target is taken (``fall_behind``).  Cost of one candidate (all
 terms summed over the horizon steps k = 1..H, time-weighted towards the end):
@@ -52,6 +53,7 @@ from attend_jax.sim.params import EnvStatic
 from attend_jax.sim.robot import to_body_frame, unicycle_step, wrap_angle
 from attend_jax.sim.scenarios import PH_WALK
 from attend_jax.sim.types import EnvState, TargetState
+from attend_jax.user_state import UserState
 
 if TYPE_CHECKING:
     from attend_jax.sim.step import PhysicsParams
@@ -117,6 +119,20 @@ def walk_on_swept(offs: jax.Array, user_pos: jax.Array, user_yaw: jax.Array, nex
     bearing = jnp.arctan2(offs[:, 1], offs[:, 0])  # the side spots from its facing
     return ((bearing * turn > 0.0) & (jnp.abs(bearing) < jnp.abs(turn) + jnp.deg2rad(sweep_deg))
             & (jnp.abs(turn) < jnp.deg2rad(max_deg)))
+
+
+def orbit_aim(robot_xy: jax.Array, user_pos: jax.Array, spot: jax.Array, lead_deg: float) -> jax.Array:
+    """(2,) [m] where a robot at ``robot_xy`` heads on its way round a user at ``user_pos`` to ``spot`` (all
+    world frame): ``spot`` itself when its bearing from the user is within ``lead_deg`` of the robot's, else the
+    point ``lead_deg`` further round from the robot's bearing, the shorter way, at the spot's distance from the
+    user (``DWAConfig.orbit_lead_deg``)."""
+    r_vec, s_vec = robot_xy - user_pos, spot - user_pos
+    phi_r = jnp.arctan2(r_vec[1], r_vec[0])
+    delta = wrap_angle(jnp.arctan2(s_vec[1], s_vec[0]) - phi_r)
+    lead = jnp.deg2rad(lead_deg)
+    a = phi_r + jnp.sign(delta) * lead
+    carrot = user_pos + jnp.linalg.norm(s_vec) * jnp.stack([jnp.cos(a), jnp.sin(a)])
+    return jnp.where(jnp.abs(delta) > lead, carrot, spot)
 
 
 def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: jax.Array, dt: jax.Array,
@@ -205,6 +221,7 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
         # the spot turns with the predicted direction of motion while the target walks; a target that
         # stands, sits or talks keeps its body frame
         f_yaw = jnp.where(walking & (speed > p.moving_mps), lead_yaw, t_yaw)
+    orbiting = jnp.bool_(False)
     if use_model or p.plan_aware:
         cf, sf = jnp.cos(f_yaw), jnp.sin(f_yaw)
         # candidate spots: the two sides and (walking / standing) straight behind the target
@@ -225,6 +242,11 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
         pick = jnp.where(free[side], side, jnp.where(free[other], other, jnp.where(face, side, 2)))
         pick = jnp.where(p.fall_behind, pick, side)
         spot = spots[pick]  # (H, 2)
+        if p.orbit_lead_deg > 0.0:  # static: standing / sitting / talking, the way round the user to the spot
+            aim = orbit_aim(pose[:2], t_pos, spot[0], p.orbit_lead_deg)
+            dwelling = face | (user_state == UserState.STANDING)
+            orbiting = dwelling & jnp.any(aim != spot[0])
+            spot = jnp.where(orbiting, jnp.broadcast_to(aim, spot.shape), spot)
     else:
         t_future = t_pos + t_vel * t[:, None]  # (H, 2)
         spot = t_future + lead * t_vel + (offs[side] @ rot.T)  # (H, 2)
@@ -233,6 +255,11 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
     to_t = t_future[None] - xy  # (K, H, 2)
     bearing = wrap_angle(jnp.arctan2(to_t[..., 1], to_t[..., 0]) - traj[..., 2])
     head_err = jnp.where(face, jnp.abs(bearing), jnp.abs(wrap_angle(traj[..., 2] - t_yaw)))
+    if p.orbit_lead_deg > 0.0 and (use_model or p.plan_aware):  # static: on the way round, the heading term
+        # points the robot along it
+        to_aim = spot[None] - xy  # (K, H, 2)
+        along = jnp.abs(wrap_angle(jnp.arctan2(to_aim[..., 1], to_aim[..., 0]) - traj[..., 2]))
+        head_err = jnp.where(orbiting, along, head_err)
     head_cost = jnp.sum(tw * head_err, axis=-1)
 
     # people (target with its own margin), constant velocity

@@ -207,6 +207,7 @@ def check_config(cfg: Config) -> None:
                           f"{cfg.robot.v_max}) m/s, got {d.v_min}")
     for key in ("w_pos", "w_heading", "w_clear", "w_collide", "w_visible", "w_acc", "margin_m", "target_margin_m",
                 "walk_side_m", "lead_s", "moving_mps", "spot_clear_m", "behind_m", "side_tie_m",
-                "walk_on_sweep_deg", "walk_on_sweep_max_deg", "stand_behind_m", "stand_side_m"):
+                "walk_on_sweep_deg", "walk_on_sweep_max_deg", "stand_behind_m", "stand_side_m",
+                "orbit_lead_deg"):
         if getattr(d, key) < 0.0:
             raise ConfigError(f"dwa.{key}: must be >= 0, got {getattr(d, key)}")

@@ -1,6 +1,7 @@
 """Why the dwell-state students do not wait in their zone: two measurements on the TRAINING world (env1).
 
-    python experiments/ddpg/dwell_diag.py labels --policy DIR --scenario talk [--beta 1.0] [--set k=v ...]
+    python experiments/ddpg/dwell_diag.py labels --policy DIR --scenario talk [--beta 1.0] [--world W --first 10000]
+                                                 [--set k=v ...]
     python experiments/ddpg/dwell_diag.py fit --scenario talk [--nets conv_small] [--updates 4000] [--set k=v ...]
 
 ``labels``: 128 envs of ``configs/<scenario>.yaml`` (its training world) for 600 steps, driven by the DWA with
@@ -27,32 +28,38 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 
-def _rollout(cfg, n_envs: int, steps: int, beta: float, apply=None):
+def _rollout(cfg, n_envs: int, steps: int, beta: float, apply=None, world: str | None = None, first: int | None = None):
     import jax
     import jax.numpy as jnp
 
     from attend_jax.env.env import make_env
     from attend_jax.reward.rewards import body_frame_position
 
-    env, params = make_env(cfg)
-    obs, st = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(jax.random.split(jax.random.key(5), n_envs), params)
+    env, params = make_env(cfg, world=world)
+    # the protocol's case convention (case i resets with key(i), its step t uses fold_in(key(i), t + 1)) where
+    # ``first`` is given, so env2 runs only on tuning cases >= 10000; else keys drawn from key(5)
+    keys = (jax.vmap(jax.random.key)(jnp.arange(first, first + n_envs)) if first is not None
+            else jax.random.split(jax.random.key(5), n_envs))
+    obs, st = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, params)
 
     @jax.jit
-    def step(obs, st, k):
+    def step(obs, st, k, t):
         lab = jax.vmap(lambda s: env.expert_action(s, params, "dwa_goal"))(st)
         act = jax.vmap(lambda s: env.expert_action(s, params, "dwa"))(st)
         stu = apply(obs) if apply is not None else jnp.zeros_like(act)
         if apply is not None:
             use = jax.random.uniform(jax.random.fold_in(k, 7), (n_envs,)) < beta
             act = jnp.where(use[:, None], act, stu)
-        nobs, nst, *_ = env.step_batch(jax.random.split(k, n_envs), st, act, params)
+        ks = (jax.vmap(lambda c: jax.random.fold_in(c, t + 1))(keys) if first is not None
+              else jax.random.split(k, n_envs))
+        nobs, nst, *_ = env.step_batch(ks, st, act, params)
         rel = jax.vmap(body_frame_position)(st.robot.pose, st.people.pos[:, 0], st.people.yaw[:, 0])
         return nobs, nst, (obs.astype(jnp.float16), lab, stu, st.target.user_state, rel)
 
     rec, k = [], jax.random.key(1)
-    for _ in range(steps):
+    for t in range(steps):
         k, kk = jax.random.split(k)
-        obs, st, r = step(obs, st, kk)
+        obs, st, r = step(obs, st, kk, t)
         rec.append(jax.device_get(r))
     return [np.stack([r[i] for r in rec], 1) for i in range(5)]  # each (E, T, ...)
 
@@ -65,6 +72,12 @@ def _bins(lab: np.ndarray, stu: np.ndarray, rel: np.ndarray) -> None:
         if sel.any():
             print(f"  {name:24s} n {sel.sum():6d}  label {lab[sel].mean(0).round(2)}  student {stu[sel].mean(0).round(2)}")
     d = np.hypot(x, y)
+    th = np.degrees(np.abs(np.arctan2(y, x)))  # 0 in front of the user, 180 behind, either side
+    for lo, hi in [(0, 30), (30, 60), (60, 120), (120, 150), (150, 181)]:
+        sel = (th >= lo) & (th < hi)
+        if sel.any():
+            print(f"  bearing {lo}-{hi} deg n {sel.sum():6d}  mean distance {d[sel].mean():.2f} m  "
+                  f"label {lab[sel].mean(0).round(2)}  student {stu[sel].mean(0).round(2)}")
     for lo, hi in [(0, 0.7), (0.7, 0.9), (0.9, 1.1), (1.1, 1.5)]:
         sel = (d >= lo) & (d < hi)
         if sel.any():
@@ -108,6 +121,9 @@ def main() -> None:
     ap.add_argument("--beta", type=float, default=1.0, help="labels: probability that the teacher drives a step")
     ap.add_argument("--nets", default="conv_small", help="fit: comma-separated network names")
     ap.add_argument("--updates", type=int, default=4000, help="fit: Adam steps (batch 256, lr 1e-3)")
+    ap.add_argument("--world", default=None, help="labels: a world file (default the config's training world)")
+    ap.add_argument("--first", type=int, default=None,
+                    help="labels: case ids first.. (protocol keys); required >= 10000 on env2")
     ap.add_argument("--set", action="append", default=[])
     args = ap.parse_args()
     from attend_jax.config import load_config
@@ -120,7 +136,9 @@ def main() -> None:
         from attend_jax.policy_io.load import exported_actor
 
         _, apply = exported_actor(args.policy)
-        _, lab, stu, us, rel = _rollout(cfg, 128, 600, args.beta, apply)
+        if args.world and "env1" not in args.world and (args.first is None or args.first < 10_000):
+            sys.exit("error: off the training world, labels runs only on tuning cases: --first >= 10000")
+        _, lab, stu, us, rel = _rollout(cfg, 128, 600, args.beta, apply, args.world, args.first)
         lab, stu, us, rel = lab.reshape(-1, 2), stu.reshape(-1, 2), us.reshape(-1), rel.reshape(-1, 2)
         for s_ in np.unique(us):
             m = us == s_

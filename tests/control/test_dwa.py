@@ -216,3 +216,64 @@ def test_standing_spot_is_its_own_and_defaults_to_the_walking_one() -> None:
     offs, face = preferred_offsets(jnp.int32(UserState.TALKING), 0.9, 0.0, 0.3, 0.8)
     np.testing.assert_allclose(np.asarray(offs), [[0.0, 1.0], [0.0, -1.0]], atol=1e-6)
     assert bool(face)
+
+
+def test_orbit_aim_leads_round_the_user_the_shorter_way() -> None:
+    from attend_jax.control.dwa import orbit_aim
+
+    user, spot = jnp.zeros(2, jnp.float32), jnp.array([0.0, 1.0], jnp.float32)  # spot at +90 deg, 1 m
+    # straight behind (180 deg): 45 deg further round towards +90, on the spot's circle
+    np.testing.assert_allclose(np.asarray(orbit_aim(jnp.array([-1.3, 0.0]), user, spot, 45.0)),
+                               [-np.sqrt(0.5), np.sqrt(0.5)], atol=1e-6)
+    # just below the axis (-174 deg): the shorter way is still round the back, to +141 deg
+    a = np.radians(-174.0 - 45.0)
+    np.testing.assert_allclose(np.asarray(orbit_aim(jnp.array([np.cos(np.radians(-174.0)),
+                                                               np.sin(np.radians(-174.0))]), user, spot, 45.0)),
+                               [np.cos(a), np.sin(a)], atol=1e-5)
+    # within the lead angle of the spot: the spot itself
+    near = jnp.array([np.cos(np.radians(110.0)), np.sin(np.radians(110.0))], jnp.float32) * 0.8
+    np.testing.assert_allclose(np.asarray(orbit_aim(near, user, spot, 45.0)), np.asarray(spot), atol=1e-7)
+    # the user anywhere: only relative positions count
+    shift = jnp.array([3.0, -2.0], jnp.float32)
+    np.testing.assert_allclose(np.asarray(orbit_aim(jnp.array([-1.3, 0.0]) + shift, user + shift, spot + shift, 45.0)),
+                               np.asarray(orbit_aim(jnp.array([-1.3, 0.0]), user, spot, 45.0)) + np.asarray(shift),
+                               atol=1e-5)
+
+
+@functools.cache
+def _talk_env(orbit: float):
+    sets = ["obs.kind=lid", "env.crowd_min=0", "env.crowd_max=0", "lidar.noise=false", "perception.enabled=false",
+            f"dwa.orbit_lead_deg={orbit}"]
+    env, params = make_env(load_config("configs/talk.yaml", sets))
+    return env, params, jax.jit(env.reset), jax.jit(env._step_core), jax.jit(
+        lambda s, p: env.expert_action(s, p, "dwa"))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_orbit_takes_the_teacher_from_behind_a_talking_user_to_its_side(seed: int) -> None:
+    # the DWA reaches a talking user; the robot is then put 1.0 m straight behind it, facing it, at rest (where
+    # its students wait).  With the orbit it drives round to a talking zone within 6 s, touching nobody; without
+    # it, it stays behind the user
+    from attend_jax.eval.metrics import DEFAULT_METRICS, in_preferred_zone
+    from attend_jax.user_state import UserState
+
+    ends = {}
+    for orbit in (0.0, 45.0):
+        env, params, reset, step, expert = _talk_env(orbit)
+        key = jax.random.key(seed)
+        _, st = reset(key, params)
+        t = 0
+        while int(st.target.user_state) != UserState.TALKING:
+            _, st, _, term, _, _, _ = step(jax.random.fold_in(key, t + 1), st, expert(st, params), params)
+            assert not bool(term) and t < 600, t
+            t += 1
+        u, yaw = st.people.pos[0], st.people.yaw[0]
+        behind = u - 1.0 * jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
+        st = st.replace(robot=st.robot.replace(pose=jnp.concatenate([behind, yaw[None]]).astype(jnp.float32),
+                                               cmd=jnp.zeros(2, jnp.float32), prev_cmd=jnp.zeros(2, jnp.float32)))
+        for k in range(60):
+            _, st, _, term, _, info, _ = step(jax.random.fold_in(key, t + k + 1), st, expert(st, params), params)
+            assert not bool(info["collision"]) and int(st.target.user_state) == UserState.TALKING, (orbit, k)
+        ends[orbit] = bool(in_preferred_zone(st.target.user_state, st.robot.pose[:2], st.people.pos[0],
+                                             st.people.yaw[0], DEFAULT_METRICS))
+    assert ends == {0.0: False, 45.0: True}
