@@ -68,6 +68,10 @@ from attend_jax.sim.step import PhysicsParams, Sensing, physics_step, reset_phys
 from attend_jax.sim.types import EnvState
 from attend_jax.sim.world import World, WorldError, WorldSizes, load_world, to_arrays
 
+#: other persons' capsule slots that :meth:`AttendEnv.step_batch` rasterises when no env of the batch has more
+#: near its local-map window (:meth:`AttendEnv._observe_batch`)
+OTHERS_SLOTS: int = 4
+
 
 @struct.dataclass
 class EnvParams:
@@ -111,9 +115,8 @@ class AttendEnv:
             static.oi_width, static.ego_motion, static.route_hint)
 
     # -- pieces --------------------------------------------------------------------------------------------
-    def observe(self, state: EnvState, sensing: Sensing, params: EnvParams) -> jax.Array:
+    def _obs_inputs(self, state: EnvState, sensing: Sensing) -> observations.ObsInputs:
         s = self.static
-        sp = params.physics.sim
         det = sensing.det
         pose = state.robot.pose
         rel = to_body_frame(det.pos, pose)
@@ -124,17 +127,39 @@ class AttendEnv:
             hit_valid=hit_valid, target_pos=rel[0], target_vel=relv[0], target_valid=det.valid[0],
             others_pos=rel[1:], others_vel=relv[1:], others_valid=det.valid[1:], robot_cmd=state.robot.cmd,
         )
-        ego = (params.physics.robot.radius, s.ego_mark_m, s.ego_segments) if s.ego_motion else None
         if s.route_hint:  # static: the user's remaining plan waypoints, in order, robot frame
             tgt = state.target
             k = tgt.idx + jnp.arange(tgt.plan.shape[0])
             inputs = inputs.replace(route_xy=to_body_frame(tgt.plan[jnp.clip(k, 0, tgt.plan.shape[0] - 1)], pose),
                                     route_valid=k < tgt.plan_len)
+        return inputs
+
+    def others_near_window(self, state: EnvState, sensing: Sensing, params: EnvParams) -> jax.Array:
+        """() int32: how many detected others' capsules may reach the local-map window
+        (:func:`attend_jax.obs.maps.capsules_near_window`; ``observe(..., others_slots=K)`` is exact when <= K)."""
+        from attend_jax.obs import maps
+
+        sp = params.physics.sim
+        inp = self._obs_inputs(state, sensing)
+        near = maps.capsules_near_window(inp.others_pos, inp.others_vel, inp.others_valid, sp.window_m,
+                                         sp.t_pred_s, sp.person_radius)
+        return jnp.sum(near).astype(jnp.int32)
+
+    def observe(self, state: EnvState, sensing: Sensing, params: EnvParams, others_slots: int | None = None
+                ) -> jax.Array:
+        """The observation of ``state`` from ``sensing``.  ``others_slots`` (static): rasterise only that many
+        of the others' capsules, nearest-window first: the same observation only when
+        :meth:`others_near_window` <= ``others_slots`` (:meth:`step_batch` checks it for the batch)."""
+        s = self.static
+        sp = params.physics.sim
+        inputs = self._obs_inputs(state, sensing)
+        ego = (params.physics.robot.radius, s.ego_mark_m, s.ego_segments) if s.ego_motion else None
         return observations.build_observation(
             s.obs_kind, inputs, resolution=s.resolution, window_m=sp.window_m, t_pred_s=sp.t_pred_s,
             person_radius=sp.person_radius, max_range=sp.lidar_max_range, k_others=s.k_others,
             oi_height=s.oi_height, oi_width=s.oi_width, oi_camera_height_m=sp.oi_camera_height_m,
-            oi_vfov_deg=sp.oi_vfov_deg, ego=ego, route_m=s.route_hint_m if s.route_hint else None, edt=s.edt)
+            oi_vfov_deg=sp.oi_vfov_deg, ego=ego, route_m=s.route_hint_m if s.route_hint else None, edt=s.edt,
+            others_slots=others_slots)
 
     def reward_terms(self, state: EnvState, collision: jax.Array, lost: jax.Array,
                      params: EnvParams) -> dict[str, jax.Array]:
@@ -180,6 +205,11 @@ class AttendEnv:
 
     def _step_core(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams) -> tuple:
         """One step without the reset: (obs, new state, reward, terminated, truncated, info, reset key)."""
+        new, sensing, ev, k_reset = self._step_sim(key, state, action, params)
+        return self._step_result(new, ev, self.observe(new, sensing, params), k_reset, params)
+
+    def _step_sim(self, key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams) -> tuple:
+        """The command, physics and sensing of one step: (new state, sensing, events, reset key)."""
         k_step, k_reset = jax.random.split(key)
         rp, dt = params.physics.robot, params.physics.sim.dt
         if self.safety_layer:  # static: the runtime's filter on the scan the observation was built from
@@ -194,7 +224,10 @@ class AttendEnv:
         else:
             cmd = limit_acceleration(action_to_command(action, rp), state.robot.cmd, rp, dt)
         new, sensing, ev = physics_step(k_step, state, cmd, params.physics, self.static, self.mjx_backend)
-        obs = self.observe(new, sensing, params)
+        return new, sensing, ev, k_reset
+
+    def _step_result(self, new: EnvState, ev: Any, obs: jax.Array, k_reset: jax.Array, params: EnvParams) -> tuple:
+        """:meth:`_step_core`'s result from the step's new state, events and observation."""
         terms = self.reward_terms(new, ev.collision, ev.lost, params)
         terminated = ev.collision | ev.lost | new.target.goal
         truncated = ev.time_limit
@@ -222,6 +255,21 @@ class AttendEnv:
         out_obs = jnp.where(done, reset_obs, obs)
         return out_obs, out_state, reward, terminated, truncated, info
 
+    def _observe_batch(self, states: EnvState, sensing: Sensing, params: EnvParams) -> jax.Array:
+        """``vmap(observe)`` of a batch, the same bits.  LDM / LM: when no env has more than
+        :data:`OTHERS_SLOTS` other persons' capsules near its window (:meth:`others_near_window`) the maps are
+        built from that many capsule slots (a ``lax.cond`` on the batch, so one batch takes one branch),
+        otherwise from all of them.  Measured at B = 4096 (walk config, random actions): 95 % of the envs
+        have no other person near the window and none more than 3; the others' channel of 11 slots was
+        ~12 % of the env step."""
+        obs_v = lambda slots: jax.vmap(  # noqa: E731
+            lambda st, se, p: self.observe(st, se, p, others_slots=slots), in_axes=(0, 0, None))
+        if self.static.obs_kind not in ("ldm", "lm") or self.static.max_people - 1 <= OTHERS_SLOTS:
+            return obs_v(None)(states, sensing, params)
+        n_near = jax.vmap(self.others_near_window, in_axes=(0, 0, None))(states, sensing, params)
+        return jax.lax.cond(jnp.max(n_near) <= OTHERS_SLOTS, obs_v(OTHERS_SLOTS), obs_v(None), states, sensing,
+                            params)
+
     def step_batch(self, keys: jax.Array, states: EnvState, actions: jax.Array, params: EnvParams,
                    reset_chunk: int = 0) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict]:
         """``jax.vmap(step)`` for a batch with shared (unbatched) params, the same results bit for bit, but
@@ -230,8 +278,10 @@ class AttendEnv:
         and observation) on every step; here the cost follows the number of episodes that end."""
         b = keys.shape[0]
         k = reset_chunk or max(1, b // 16)
-        core = jax.vmap(self._step_core, in_axes=(0, 0, 0, None))
-        obs, new, reward, terminated, truncated, info, k_reset = core(keys, states, actions, params)
+        new, sensing, ev, k_reset = jax.vmap(self._step_sim, in_axes=(0, 0, 0, None))(keys, states, actions, params)
+        obs = self._observe_batch(new, sensing, params)
+        obs, new, reward, terminated, truncated, info, k_reset = jax.vmap(
+            self._step_result, in_axes=(0, 0, 0, 0, None))(new, ev, obs, k_reset, params)
         done = terminated | truncated
         order = jnp.nonzero(done, size=b, fill_value=b)[0]
         n_chunks = (jnp.sum(done) + k - 1) // k

@@ -145,6 +145,7 @@ def local_maps(
     t_pred_s: float = 1.0,
     person_radius: float = 0.25,
     impl: str = "auto",
+    others_slots: int | None = None,
 ) -> jax.Array:
     """The three binary local maps (LM) of one env.
 
@@ -155,6 +156,7 @@ def local_maps(
       resolution: static N.  window_m: m, window side.  t_pred_s: s, horizon of the swept capsule.
       person_radius: m, disc radius of a person.
       impl: who marks the obstacle cells, as in :func:`rasterise_points` (the same bits either way).
+      others_slots: static, :func:`capsule_union`'s ``max_slots`` for the others (None: every capsule).
 
     Returns:
       (3, N, N) bool: obstacles, target capsule, union of the others' capsules (module docstring).
@@ -162,18 +164,47 @@ def local_maps(
     obstacles = rasterise_points(hit_xy, hit_valid, resolution, window_m, impl)
     target = rasterise_capsules(target_pos[None], target_vel[None], jnp.reshape(target_valid, (1,)), resolution,
                                 window_m, t_pred_s, person_radius)[0]
-    others = capsule_union(others_pos, others_vel, others_valid, resolution, window_m, t_pred_s, person_radius)
+    others = capsule_union(others_pos, others_vel, others_valid, resolution, window_m, t_pred_s, person_radius,
+                           max_slots=others_slots)
     return jnp.stack([obstacles, target, others])
 
 
+#: m, what :func:`capsules_near_window` adds to its bounds: far above the float32 rounding of the capsule test
+NEAR_MARGIN_M: float = 1.0e-3
+
+
+def capsules_near_window(pos: jax.Array, vel: jax.Array, valid: jax.Array, window_m: float, t_pred_s: float,
+                         radius: float) -> jax.Array:
+    """(K,) bool: the valid capsules (as in :func:`rasterise_capsules`) whose bounding box, grown by ``radius``
+    and :data:`NEAR_MARGIN_M`, meets the window.  A capsule outside it has no cell centre within ``radius``
+    of its segment, so it marks no cell."""
+    a = pos.astype(jnp.float32)
+    e = a + (vel * t_pred_s).astype(jnp.float32)
+    m = 0.5 * window_m + radius + NEAR_MARGIN_M
+    return valid & jnp.all(jnp.maximum(a, e) >= -m, axis=-1) & jnp.all(jnp.minimum(a, e) <= m, axis=-1)
+
+
 def capsule_union(
-    pos: jax.Array, vel: jax.Array, valid: jax.Array, resolution: int, window_m: float, t_pred_s: float, radius: float
+    pos: jax.Array, vel: jax.Array, valid: jax.Array, resolution: int, window_m: float, t_pred_s: float, radius: float,
+    max_slots: int | None = None,
 ) -> jax.Array:
     """``jnp.any(rasterise_capsules(...), axis=0)``: the union of K capsules, (N, N) bool.
 
     Same test per cell and capsule, but as one running minimum of squared distances over the K capsules
     (a Python loop over the static K): XLA fuses it into a single pass over the cells instead of
-    materialising K maps and reducing them, which measured ~2x cheaper for K = 11 at N = 50."""
+    materialising K maps and reducing them, which measured ~2x cheaper for K = 11 at N = 50.
+
+    ``max_slots`` (static): only the first ``max_slots`` capsules of :func:`capsules_near_window` are tested
+    (the others mark nothing).  The map is then the same bits as with every capsule *if at most
+    ``max_slots`` capsules are near the window*, which the caller must check (``AttendEnv.step_batch`` does,
+    for the whole batch, and otherwise builds the maps with every capsule): the minimum over the same
+    squared distances is exact in any order.  At B = 4096 env steps (walk config, random actions) 95 % of
+    the envs have no other person near the window and none more than 3, while the cell tests of 11
+    capsules were ~12 % of the step."""
+    if max_slots is not None and max_slots < pos.shape[0]:
+        near = capsules_near_window(pos, vel, valid, window_m, t_pred_s, radius)
+        order = jnp.argsort(~near, stable=True)[:max_slots]  # the near capsules first, in slot order
+        pos, vel, valid = pos[order], vel[order], near[order]
     cx, cy = cell_centres(resolution, window_m)  # (N, 1), (1, N)
     r2 = jnp.float32(radius) ** 2
     best = jnp.full((resolution, resolution), jnp.inf, jnp.float32)

@@ -85,7 +85,7 @@ Ego = tuple[float, float, int] | None
 
 
 def _maps(inp: ObsInputs, resolution: int, window_m: float, t_pred_s: float, person_radius: float,
-          ego: Ego = None, edt: str = "auto") -> jax.Array:
+          ego: Ego = None, edt: str = "auto", others_slots: int | None = None) -> jax.Array:
     m = maps_lib.local_maps(
         inp.hit_xy,
         inp.hit_valid,
@@ -100,6 +100,7 @@ def _maps(inp: ObsInputs, resolution: int, window_m: float, t_pred_s: float, per
         t_pred_s,
         person_radius,
         impl=edt,
+        others_slots=others_slots,
     )
     if ego is None:
         return m
@@ -110,22 +111,23 @@ def _maps(inp: ObsInputs, resolution: int, window_m: float, t_pred_s: float, per
 
 def lm_observation(
     inp: ObsInputs, resolution: int, window_m: float = 2.5, t_pred_s: float = 1.0, person_radius: float = 0.25,
-    ego: Ego = None, edt: str = "auto",
+    ego: Ego = None, edt: str = "auto", others_slots: int | None = None,
 ) -> jax.Array:
     """LM: (3, N, N) float32 in {0, 1}, the binary local maps (4 channels with ``ego``; ``edt``: who marks
-    the obstacle cells, ``obs.edt``)."""
-    return _maps(inp, resolution, window_m, t_pred_s, person_radius, ego, edt).astype(jnp.float32)
+    the obstacle cells, ``obs.edt``; ``others_slots``: ``maps.capsule_union``'s ``max_slots``)."""
+    return _maps(inp, resolution, window_m, t_pred_s, person_radius, ego, edt, others_slots).astype(jnp.float32)
 
 
 def ldm_observation(
     inp: ObsInputs, resolution: int, window_m: float = 2.5, t_pred_s: float = 1.0, person_radius: float = 0.25,
-    ego: Ego = None, route_m: float | None = None, edt: str = "auto",
+    ego: Ego = None, route_m: float | None = None, edt: str = "auto", others_slots: int | None = None,
 ) -> jax.Array:
     """LDM: (3, N, N) float32 in [0, sqrt(2)], exact EDT / N of each local map, empty channel = sqrt(2)
     (4 channels with ``ego``: the robot's own motion, :func:`attend_jax.obs.maps.ego_motion_map`; one more with
     ``route_m``: the user's route ahead cut at ``route_m`` metres, :func:`attend_jax.obs.maps.route_field`).
-    ``edt``: the EDT implementation, ``obs.edt`` (:mod:`attend_jax.obs.edt`; the same values either way)."""
-    out = maps_lib.ldm(_maps(inp, resolution, window_m, t_pred_s, person_radius, ego, edt), edt)
+    ``edt``: the EDT implementation, ``obs.edt`` (:mod:`attend_jax.obs.edt`; the same values either way);
+    ``others_slots``: ``maps.capsule_union``'s ``max_slots`` (static; None = every capsule)."""
+    out = maps_lib.ldm(_maps(inp, resolution, window_m, t_pred_s, person_radius, ego, edt, others_slots), edt)
     if route_m is None:
         return out
     a, b, ok = maps_lib.route_segments(inp.target_pos, inp.target_valid, inp.route_xy, inp.route_valid, route_m)
@@ -205,17 +207,19 @@ def build_observation(
     ego: Ego = None,
     route_m: float | None = None,
     edt: str = "auto",
+    others_slots: int | None = None,
 ) -> jax.Array:
     """Dispatch on the static ``kind``; shape ``observation_shape(kind, ...)``.  The arguments mirror
     ``ObsConfig`` (resolution, k_others, oi_*, window_m, t_pred_s), ``LidarConfig.max_range`` and
     ``PeopleConfig.radius``; ``ego`` (static) adds the own-motion channel to LDM / LM (``obs.ego_motion``,
     from ``inputs.robot_cmd``), ``route_m`` (static) the user's-route channel to LDM (``obs.route_hint``,
     from ``inputs.route_xy``); ``edt`` (static) the EDT / cell-marking implementation of LDM / LM
-    (``obs.edt``: ``"auto"`` | ``"jax"`` | ``"ffi"``, :mod:`attend_jax.obs.edt`)."""
+    (``obs.edt``: ``"auto"`` | ``"jax"`` | ``"ffi"``, :mod:`attend_jax.obs.edt`); ``others_slots`` (static) the
+    others' capsule slots of LDM / LM (``maps.capsule_union``'s ``max_slots``: exact only under its condition)."""
     if kind == "ldm":
-        return ldm_observation(inputs, resolution, window_m, t_pred_s, person_radius, ego, route_m, edt)
+        return ldm_observation(inputs, resolution, window_m, t_pred_s, person_radius, ego, route_m, edt, others_slots)
     if kind == "lm":
-        return lm_observation(inputs, resolution, window_m, t_pred_s, person_radius, ego, edt)
+        return lm_observation(inputs, resolution, window_m, t_pred_s, person_radius, ego, edt, others_slots)
     if kind == "lid":
         return lid_observation(inputs, k_others, max_range, pos_scale_m, vel_scale_mps)
     if kind == "oi":

@@ -40,6 +40,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from attend_jax import rng
 from attend_jax.config import PerceptionConfig
 from attend_jax.sim.robot import wrap_angle  # the one [-pi, pi) wrap of the package
 
@@ -167,9 +168,9 @@ def detect(
     k_pos, k_h, k_yaw = jax.random.split(key, 3)
     n = true_pos.shape[0]
     en = jnp.asarray(params.enabled, jnp.float32)
-    pos = true_pos + en * params.pos_std * jax.random.normal(k_pos, (n, 2))
-    height = true_height + en * params.height_std * jax.random.normal(k_h, (n,))
-    yaw = wrap_angle(true_yaw + en * params.yaw_std * jax.random.normal(k_yaw, (n,)))
+    pos = true_pos + en * params.pos_std * rng.normal(k_pos, (n, 2))  # rng.normal: jax.random.normal's bits
+    height = true_height + en * params.height_std * rng.normal(k_h, (n,))
+    yaw = wrap_angle(true_yaw + en * params.yaw_std * rng.normal(k_yaw, (n,)))
     vis = jnp.asarray(visible, bool)
     if params.kalman:
         meas_var = (en * jnp.asarray(params.pos_std, jnp.float32)) ** 2

@@ -38,8 +38,10 @@ from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
+from attend_jax import rng
 from attend_jax.sensing import lidar
 from attend_jax.sensing.perception import Detections, PerceptionParams, detect, init_tracks
 from attend_jax.sim import people as crowd
@@ -108,6 +110,19 @@ def _check_backend(static: EnvStatic, mjx_backend: MJXBackend | None) -> bool:
     return False
 
 
+def _hit_people(person: jax.Array, n_people: int) -> jax.Array:
+    """(n_people,) bool: person p is hit by at least one beam (``person`` (n_beams,) int32: the hit person's
+    slot, negative for a beam that hit none).  For up to 31 people one OR-reduction of per-beam bit masks
+    over the beams; the (P, beams) comparison it replaces was materialised and cost ~10 ms per 4096 scans
+    (of a ~150 ms env step), the bit mask ~1 ms.  The same booleans either way."""
+    pid = jnp.arange(n_people)
+    if n_people > 31:
+        return jnp.any(person[None, :] == pid[:, None], axis=1)
+    bits = jnp.where(person >= 0, jnp.left_shift(jnp.int32(1), jnp.clip(person, 0, 30)), 0).astype(jnp.int32)
+    seen = jax.lax.reduce(bits, np.int32(0), jax.lax.bitwise_or, (0,))
+    return (jnp.right_shift(seen, pid) & 1) == 1
+
+
 def sense(key: jax.Array, pose: jax.Array, ppl: PeopleState, discs: jax.Array, tracks: object,
           p: PhysicsParams, static: EnvStatic, mjx_backend: MJXBackend | None = None,
           mjx_data: object = None) -> tuple[Sensing, object]:
@@ -132,7 +147,7 @@ def sense(key: jax.Array, pose: jax.Array, ppl: PeopleState, discs: jax.Array, t
         ranges, hit = lidar.raycast(pose, w.walls, all_discs, static.n_beams, sp.lidar_max_range,
                                     wall_mask=w.wall_mask, disc_mask=mask, min_range=sp.lidar_min_range)
     if static.lidar_noise:
-        noisy = ranges + sp.lidar_noise_std * jax.random.normal(k_noise, ranges.shape)
+        noisy = ranges + sp.lidar_noise_std * rng.normal(k_noise, ranges.shape)  # jax.random.normal's bits
         ranges = jnp.where(hit >= 0, jnp.clip(noisy, sp.lidar_min_range, sp.lidar_max_range), ranges)
     person = hit - (n_s + n_c)
     kind = jnp.where(hit < 0, HIT_NONE, jnp.where(person < 0, HIT_STATIC,
@@ -142,8 +157,7 @@ def sense(key: jax.Array, pose: jax.Array, ppl: PeopleState, discs: jax.Array, t
         jnp.where(hit < n_s, WALL_HEIGHT,
                   jnp.where(person < 0, w.disc_height[jnp.clip(hit - n_s, 0, n_c - 1)],
                             ppl.height[jnp.clip(person, 0, static.max_people - 1)])))
-    pid = jnp.arange(static.max_people)
-    visible = jnp.any(person[None, :] == pid[:, None], axis=1) & ppl.active
+    visible = _hit_people(person, static.max_people) & ppl.active
     det, tracks = detect(k_det, ppl.pos, ppl.yaw, ppl.height, visible, tracks, p.perception, sp.dt,
                          true_vel=ppl.vel)
     return Sensing(ranges=ranges, hit=hit, hit_kind=kind.astype(jnp.int32), hit_height=height.astype(jnp.float32),

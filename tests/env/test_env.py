@@ -454,3 +454,32 @@ def test_target_backward_cap_leaves_the_crowd_alone() -> None:
     assert float(v0 @ np.asarray(gdir[j])) < -0.4
     np.testing.assert_allclose(walker_vel("people.target_backward_max_mps=null"), v0, atol=1e-7)  # default: 0.0
     assert float(walker_vel("people.backward_max_mps=0.0") @ np.asarray(gdir[j])) > -1e-6
+
+
+def test_observe_batch_equals_vmapped_observe() -> None:
+    """step_batch's observation with OTHERS_SLOTS capsule slots is vmap(observe)'s bit for bit, on both sides
+    of the batch's check (here forced: one env gets 5 detected others inside its window)."""
+    from attend_jax.env.env import OTHERS_SLOTS
+    from attend_jax.sim.step import sense
+
+    env, params, _ = _env("walk", "ldm")
+    b = 16
+    _, st = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(jax.random.split(jax.random.key(3), b), params)
+    sn = jax.vmap(lambda s: sense(jax.random.key(0), s.robot.pose, s.people, s.discs, s.tracks, params.physics,
+                                  env.static)[0])(st)
+    full = jax.jit(jax.vmap(env.observe, in_axes=(0, 0, None)))
+    batch = jax.jit(env._observe_batch)
+    near = jax.jit(jax.vmap(env.others_near_window, in_axes=(0, 0, None)))
+    assert int(jnp.max(near(st, sn, params))) <= OTHERS_SLOTS
+    np.testing.assert_array_equal(np.asarray(batch(st, sn, params)), np.asarray(full(st, sn, params)))
+    # env 0: five others detected around the robot, in the world frame
+    pose = st.robot.pose[0]
+    ring = pose[:2] + 0.6 * jnp.stack([jnp.cos(jnp.arange(5.0)), jnp.sin(jnp.arange(5.0))], -1)
+    det = sn.det
+    det = det.replace(pos=det.pos.at[0, 1:6].set(ring), vel=det.vel.at[0, 1:6].set(0.1),
+                      valid=det.valid.at[0, 1:6].set(True))
+    sn = sn.replace(det=det)
+    assert int(jnp.max(near(st, sn, params))) > OTHERS_SLOTS
+    got = np.asarray(batch(st, sn, params))
+    np.testing.assert_array_equal(got, np.asarray(full(st, sn, params)))
+    assert float(got[0, 2].min()) == 0.0  # the others' channel of env 0 is marked

@@ -96,3 +96,22 @@ def test_capsule_union_matches_per_capsule_maps() -> None:
     got = jax.vmap(lambda p, v, m: maps.capsule_union(p, v, m, 50, 2.5, 1.0, 0.25))(pos, vel, valid)
     assert int(jnp.sum(ref != got)) <= 2  # of 160,000 cells
     assert int(jnp.sum(ref)) > 1000
+
+
+def test_capsule_union_slots_equal_every_capsule_when_they_fit() -> None:
+    """max_slots: the near-window capsules first; the same bits as every capsule whenever at most max_slots
+    are near, and a capsule that is not near marks no cell."""
+    kp, kv, km = jax.random.split(jax.random.key(7), 3)
+    pos = jax.random.uniform(kp, (256, 11, 2), minval=-4.0, maxval=4.0)
+    vel = jax.random.normal(kv, (256, 11, 2))
+    valid = jax.random.bernoulli(km, 0.6, (256, 11))
+    near = jax.vmap(lambda p, v, m: maps.capsules_near_window(p, v, m, 2.5, 1.0, 0.25))(pos, vel, valid)
+    each = jax.vmap(lambda p, v, m: maps.rasterise_capsules(p, v, m, 50, 2.5, 1.0, 0.25))(pos, vel, valid)
+    assert not bool(jnp.any(each & ~near[:, :, None, None]))  # not near: empty
+    full = jax.vmap(lambda p, v, m: maps.capsule_union(p, v, m, 50, 2.5, 1.0, 0.25))(pos, vel, valid)
+    for k in (1, 2, 3):
+        got = jax.vmap(lambda p, v, m, k=k: maps.capsule_union(p, v, m, 50, 2.5, 1.0, 0.25, max_slots=k))(
+            pos, vel, valid)
+        fits = np.asarray(jnp.sum(near, axis=1) <= k)
+        assert fits.sum() > 20 and (~fits).sum() > 5  # both cases occur
+        np.testing.assert_array_equal(np.asarray(got)[fits], np.asarray(full)[fits])
