@@ -79,7 +79,7 @@ def _nearest_on_segments(p: jax.Array, walls: jax.Array) -> jax.Array:
     return a + u[..., None] * e
 
 
-def social_force(
+def social_force_autodiff(
     pos: jax.Array,
     vel: jax.Array,
     goal_dir: jax.Array,
@@ -95,7 +95,8 @@ def social_force(
     params: SocialForceParams,
     feels_robot: jax.Array | None = None,
 ) -> jax.Array:
-    """Social-force acceleration of every person in one env.
+    """:func:`social_force` as ``jax.grad`` of the potentials with (..., 2) vectors: the previous
+    implementation, kept as its oracle (``tests/sim/test_social_force.py``).  Same arguments and result.
 
     Args:
         pos, vel: (P, 2) float32 [m], [m/s].
@@ -152,6 +153,117 @@ def social_force(
     return jnp.where(active[:, None], acc, 0.0)
 
 
+def social_force(
+    pos: jax.Array,
+    vel: jax.Array,
+    goal_dir: jax.Array,
+    desired_speed: jax.Array,
+    active: jax.Array,
+    walls: jax.Array,
+    wall_mask: jax.Array,
+    discs: jax.Array,
+    disc_mask: jax.Array,
+    robot_pos: jax.Array,
+    robot_vel: jax.Array,
+    robot_repels: bool | jax.Array,
+    params: SocialForceParams,
+    feels_robot: jax.Array | None = None,
+) -> jax.Array:
+    """Social-force acceleration of every person in one env.
+
+    The gradients of the potentials in closed form, on separate x and y arrays of shape (P, sources)
+    (:func:`social_force_autodiff` is the same model as ``jax.grad`` of the potentials; they agree to float
+    rounding).  Per pair, with ``n1 = |r|``, ``d2 = r - s e``, ``n2 = |d2|``, ``2b = sqrt((n1 + n2)^2 - s^2)``:
+    ``f = -dV/dr = V / sigma * (n1 + n2) / (2 * 2b) * (r / n1 + d2 / n2)``; per wall / disc, with ``q`` the
+    vector from its nearest point to the person and ``d = |q|``: ``f = U(d) / r_obs * q / d`` (for a wall with
+    the chain rule through the nearest point, which only removes ``q``'s rounding error along the segment).  The guards of the autodiff form
+    carry over: a clamped norm or ellipse root contributes no gradient.  Measured at B = 4096 envs
+    (12 people, 16 walls, 12 discs): ~40 ms of a ~155 ms env step for the autodiff form, whose
+    (..., 2)-vector kernels XLA:CPU could not vectorise or fuse.
+
+    Args:
+        pos, vel: (P, 2) float32 [m], [m/s].
+        goal_dir: (P, 2) float32 unit desired directions (also the facing used by the field of view).
+        desired_speed: (P,) float32 [m/s], >= 0 (0 = standing still).
+        active: (P,) bool; padding slots feel and exert nothing.
+        walls: (S, 4) float32 x1, y1, x2, y2 [m]; wall_mask (S,) bool.
+        discs: (C, 3) float32 static discs x, y, r [m]; disc_mask (C,) bool.
+        robot_pos, robot_vel: (2,) float32 [m], [m/s].
+        robot_repels: bool (static or traced) - the robot repels people like a person.
+        params: :class:`SocialForceParams`.
+        feels_robot: optional (P,) bool - who of the people feels the robot's force (default: all).
+
+    Returns:
+        acc (P, 2) float32 [m/s^2]; zero rows for inactive people.
+    """
+    n = pos.shape[0]
+    px, py = pos[:, 0], pos[:, 1]
+    # sources: the people, then the robot
+    rspeed = _norm(robot_vel)
+    rdir = jnp.where(rspeed > 1e-6, robot_vel / rspeed, 0.0)
+    src_x = jnp.concatenate([px, robot_pos[:1]])  # (P+1,)
+    src_y = jnp.concatenate([py, robot_pos[1:2]])
+    src_step = jnp.concatenate([_norm(vel), jnp.where(rspeed > 1e-6, rspeed, 0.0)[None]]) * params.ellipse_dt
+    src_ex = jnp.concatenate([goal_dir[:, 0], rdir[:1]])
+    src_ey = jnp.concatenate([goal_dir[:, 1], rdir[1:2]])
+    src_on = jnp.concatenate([active, jnp.asarray(robot_repels, bool)[None]])
+
+    rx = px[:, None] - src_x[None, :]  # (P, P+1)
+    ry = py[:, None] - src_y[None, :]
+    st = src_step[None, :]
+    q1 = rx * rx + ry * ry
+    n1 = jnp.sqrt(jnp.maximum(q1, _EPS2))
+    dx2 = rx - st * src_ex[None, :]
+    dy2 = ry - st * src_ey[None, :]
+    q2 = dx2 * dx2 + dy2 * dy2
+    n2 = jnp.sqrt(jnp.maximum(q2, _EPS2))
+    h = (n1 + n2) ** 2 - st**2
+    root = jnp.sqrt(jnp.maximum(h, _EPS2))  # 2b
+    v = params.v0 * jnp.exp(-0.5 * root / params.sigma)
+    coef = jnp.where(h > _EPS2, v / params.sigma * 0.5 * (n1 + n2) / root, 0.0)
+    g1 = jnp.where(q1 > _EPS2, 1.0 / n1, 0.0)
+    g2 = jnp.where(q2 > _EPS2, 1.0 / n2, 0.0)
+    fx = coef * (g1 * rx + g2 * dx2)
+    fy = coef * (g1 * ry + g2 * dy2)
+    feels = jnp.ones((n,), bool) if feels_robot is None else feels_robot
+    col_on = jnp.concatenate([jnp.ones((n, n), bool), feels[:, None]], axis=1)  # robot column: feelers only
+    pair_on = (active[:, None] & src_on[None, :] & col_on
+               & ~jnp.eye(n, n + 1, dtype=bool)
+               & (q1 >= _COINCIDENT_M**2))
+    cosphi = jnp.cos(jnp.deg2rad(0.5 * params.fov_deg))
+    in_view = -(goal_dir[:, 0, None] * fx + goal_dir[:, 1, None] * fy) >= (
+        jnp.sqrt(jnp.maximum(fx * fx + fy * fy, _EPS2)) * cosphi)
+    w = jnp.where(pair_on, jnp.where(in_view, 1.0, params.fov_weight), 0.0)
+
+    # walls: nearest point of each segment, (P, S)
+    ax, ay = walls[None, :, 0], walls[None, :, 1]
+    ex, ey = walls[None, :, 2] - ax, walls[None, :, 3] - ay
+    ee = jnp.maximum(ex * ex + ey * ey, _EPS2)
+    t = ((px[:, None] - ax) * ex + (py[:, None] - ay) * ey) / ee
+    u = jnp.clip(t, 0.0, 1.0)
+    qx = px[:, None] - (ax + u * ex)
+    qy = py[:, None] - (ay + u * ey)
+    d_w = jnp.sqrt(jnp.maximum(qx * qx + qy * qy, _EPS2))
+    on_w = wall_mask[None, :] & (d_w >= _COINCIDENT_M)
+    k_w = jnp.where(on_w, params.u0 * jnp.exp(-d_w / params.r_obs) / params.r_obs / d_w, 0.0)
+    # the nearest point's motion along the segment (the chain rule through u inside the segment) removes
+    # q's rounding error along it: exactly zero in exact arithmetic, ~1e-4 of the force near a long wall in
+    # float32, so it is kept, as the autodiff form has it
+    along = jnp.where((t > 0.0) & (t < 1.0), (qx * ex + qy * ey) / ee, 0.0)
+    qx, qy = qx - along * ex, qy - along * ey
+    # static discs, (P, C)
+    cx = px[:, None] - discs[None, :, 0]
+    cy = py[:, None] - discs[None, :, 1]
+    d_c = jnp.sqrt(jnp.maximum(cx * cx + cy * cy, _EPS2))
+    on_c = disc_mask[None, :] & (d_c >= _COINCIDENT_M)
+    k_c = jnp.where(on_c, params.u0 * jnp.exp(-(d_c - discs[None, :, 2]) / params.r_obs) / params.r_obs / d_c, 0.0)
+    f_x = jnp.sum(w * fx, axis=1) + jnp.sum(k_w * qx, axis=1) + jnp.sum(k_c * cx, axis=1)
+    f_y = jnp.sum(w * fy, axis=1) + jnp.sum(k_w * qy, axis=1) + jnp.sum(k_c * cy, axis=1)
+    drive = (desired_speed[:, None] * goal_dir - vel) / params.tau
+    acc = drive + jnp.stack([f_x, f_y], axis=-1)
+    return jnp.where(active[:, None], acc, 0.0)
+
+
 def speed_limit(desired_speed: jax.Array, vmax_factor: float | jax.Array = 1.3,
                 standing_vmax: float | jax.Array = 0.5) -> jax.Array:
     """Per-person speed limit [m/s]: ``vmax_factor * desired_speed`` (SPEC), but at least ``standing_vmax``
@@ -182,4 +294,4 @@ def integrate_people(
     return jnp.where(keep, pos, p), jnp.where(keep, vel, v)
 
 
-__all__ = ["SocialForceParams", "social_force", "integrate_people", "speed_limit"]
+__all__ = ["SocialForceParams", "social_force", "social_force_autodiff", "integrate_people", "speed_limit"]

@@ -151,3 +151,22 @@ def test_integrate_people():
     np.testing.assert_allclose(v, v_ref, atol=1e-5)
     assert np.all(np.linalg.norm(np.asarray(v), axis=1)[~frozen] <= vmax[~frozen] + 1e-5)
     np.testing.assert_array_equal(np.asarray(p)[2], pos[2].astype(np.float32))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_closed_form_equals_autodiff(seed):
+    """social_force (closed-form gradients) against social_force_autodiff (jax.grad of the potentials)."""
+    from attend_jax.sim.social_force import social_force_autodiff
+
+    cfg = _random_config(np.random.default_rng(100 + seed), p=12, s=16, c=12)
+    args = (cfg["pos"], cfg["vel"], cfg["goal"], cfg["speed"], cfg["active"], cfg["walls"], cfg["discs"],
+            cfg["robot"], cfg["repels"])
+    global _sf
+    acc = _acc(*args)
+    saved, _sf = _sf, jax.jit(social_force_autodiff)
+    try:
+        ref = _acc(*args)
+    finally:
+        _sf = saved
+    scale = 1.0 + np.abs(ref).max()
+    np.testing.assert_allclose(acc, ref, rtol=1e-4, atol=1e-5 * scale)
