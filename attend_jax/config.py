@@ -147,6 +147,11 @@ class PeopleConfig:
     # never moves the user backwards along its own heading (a crowded person stops or steps aside; it is not
     # shoved back into its attendant), while the crowd keeps its plain dynamics.  null = no cap
     target_backward_max_mps: float | None = 0.0
+    # static: how the social force's potential gradients are computed (the same model either way).
+    # "autodiff": jax.grad of the potentials, the form every published number was measured with; "closed_form":
+    # the gradients written out on separate x / y arrays, ~4x faster alone and ~10 % on the 4096-env LDM step
+    # on CPU, equal to float32 rounding (not bit for bit, so the episodes of a case list drift at float level)
+    social_force: Literal["autodiff", "closed_form"] = "autodiff"
 
     @property
     def target_speed_upper_mps(self) -> float:

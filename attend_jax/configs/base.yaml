@@ -51,6 +51,7 @@ people:
   repelled_by_robot: true
   target_repelled_by_robot: false  # the robot's social force does not push the user
   target_backward_max_mps: 0.0   # m/s, the social force never moves the user backwards
+  social_force: autodiff         # autodiff | closed_form: the same force, its gradients by jax.grad or written out
   frac_standing: 0.2
   frac_talking: 0.3
 scenario:

@@ -32,6 +32,7 @@ LATER_FIELDS: dict[tuple[str, str], object] = {
     ("robot", "safety_margin_m"): 0.10,
     ("robot", "safety_acc_v_max"): 1.0,
     ("robot", "safety_acc_w_max"): 3.141592653589793,
+    ("people", "social_force"): "autodiff",  # its closed form
 }
 
 

@@ -51,6 +51,7 @@ class EnvStatic:
     replay_lanes: int = 0
     replay_start_candidates: int = 16  # start times drawn per case of a replay (ReplayConfig.start_candidates)
     edt: str = "auto"  # obs.edt: the maps' EDT implementation, auto | jax | ffi (attend_jax.obs.edt)
+    social_force: str = "autodiff"  # people.social_force: autodiff | closed_form (attend_jax.sim.social_force)
 
     @classmethod
     def from_config(cls, cfg: Config) -> EnvStatic:
@@ -64,7 +65,7 @@ class EnvStatic:
             ego_mark_m=cfg.obs.ego_mark_m, ego_segments=cfg.obs.ego_segments, route_hint=cfg.obs.route_hint,
             route_hint_m=cfg.obs.route_hint_m, edt=cfg.obs.edt,
             reward_by_state=cfg.reward.by_true_state, backward_max_mps=cfg.people.backward_max_mps,
-            target_backward_max_mps=cfg.people.target_backward_max_mps,
+            target_backward_max_mps=cfg.people.target_backward_max_mps, social_force=cfg.people.social_force,
         )
 
 

@@ -48,7 +48,7 @@ from attend_jax.sim import people as crowd
 from attend_jax.sim import replay, scenarios
 from attend_jax.sim.params import EnvStatic, SimParams
 from attend_jax.sim.robot import RobotParams, to_body_frame, unicycle_step, wrap_angle
-from attend_jax.sim.social_force import SocialForceParams, integrate_people, social_force
+from attend_jax.sim.social_force import SocialForceParams, integrate_people, social_force, social_force_autodiff
 from attend_jax.sim.types import EnvState, PeopleState, RobotState, TargetState, WorldArrays
 from attend_jax.sim.world import WALL_HEIGHT
 
@@ -275,7 +275,9 @@ def people_step(people: PeopleState, target: TargetState, discs: jax.Array, robo
     moving = (ppl.mode == crowd.MODE_WALK) | (slot0 & t_walks)
     desired = jnp.where(moving, ppl.desired_speed, 0.0)
     robot_vel = cmd[0] * jnp.stack([jnp.cos(robot_pose[2]), jnp.sin(robot_pose[2])])
-    acc = social_force(ppl.pos, ppl.vel, gdir, desired, ppl.active, w.walls, w.wall_mask, discs,
+    # static: people.social_force picks how the potentials' gradients are computed (the same model)
+    force = social_force if static.social_force == "closed_form" else social_force_autodiff
+    acc = force(ppl.pos, ppl.vel, gdir, desired, ppl.active, w.walls, w.wall_mask, discs,
                        w.disc_mask, robot_pose[:2], robot_vel, static.repelled_by_robot, p.social,
                        feels_robot=~slot0 | static.target_repelled_by_robot)
     held0 = scenarios.target_held(target)

@@ -53,10 +53,13 @@ def patched(on: set[str]):
     from attend_jax.sim import social_force as sf
     from attend_jax.sim import step as st
 
-    saved = (st.social_force, st.rng, perception.rng, st._hit_people, env_mod.OTHERS_SLOTS)
+    saved = (st.social_force, st.social_force_autodiff, st.rng, perception.rng, st._hit_people, env_mod.OTHERS_SLOTS)
     old_rng = types.SimpleNamespace(normal=lambda k, shape: jax.random.normal(k, shape))
+    # the step takes people.social_force's form (autodiff by default): both names point at the lever's choice
     if "force" not in on:
         st.social_force = sf.social_force_autodiff
+    else:
+        st.social_force_autodiff = sf.social_force
     if "noise" not in on:
         st.rng = perception.rng = old_rng
     if "vis" not in on:
@@ -66,7 +69,7 @@ def patched(on: set[str]):
     try:
         yield
     finally:
-        st.social_force, st.rng, perception.rng, st._hit_people, env_mod.OTHERS_SLOTS = saved
+        st.social_force, st.social_force_autodiff, st.rng, perception.rng, st._hit_people, env_mod.OTHERS_SLOTS = saved
 
 
 def main() -> None:

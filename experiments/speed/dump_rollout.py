@@ -6,7 +6,8 @@ checkouts bit for bit: run it with each checkout on PYTHONPATH and compare with 
     python experiments/speed/dump_rollout.py --compare /tmp/a.npz /tmp/b.npz
 
 ``--autodiff-force``: run with ``social_force_autodiff`` patched in for ``social_force`` (where it exists), to
-check that everything else is unchanged bit for bit.
+check that everything else is unchanged bit for bit.  The env takes the autodiff form anyway unless the config
+sets ``people.social_force: closed_form``.
 """
 
 from __future__ import annotations

@@ -32,6 +32,8 @@ def test_a_later_field_away_from_its_default_renames_the_list() -> None:
     cfg = eval_config(load_config(None))
     base = case_list_version(cfg, "configs/worlds/env2.yaml", 500)
     for (section, key), default in LATER_FIELDS.items():
-        value = (not default) if isinstance(default, bool) else default + 0.5
+        other = {("people", "social_force"): "closed_form"}  # the one string-valued field
+        value = other[(section, key)] if isinstance(default, str) else (
+            (not default) if isinstance(default, bool) else default + 0.5)
         changed = eval_config(load_config(None, [f"{section}.{key}={str(value).lower()}"]))
         assert case_list_version(changed, "configs/worlds/env2.yaml", 500) != base, (section, key)

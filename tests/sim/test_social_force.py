@@ -170,3 +170,25 @@ def test_closed_form_equals_autodiff(seed):
         _sf = saved
     scale = 1.0 + np.abs(ref).max()
     np.testing.assert_allclose(acc, ref, rtol=1e-4, atol=1e-5 * scale)
+
+
+def test_people_social_force_picks_the_form_the_step_runs() -> None:
+    # people.social_force (static): the env's people step calls the closed form or the autodiff form; the two
+    # steps agree to float32 rounding and the config default is the autodiff form of the published numbers
+    import jax
+
+    from attend_jax.config import load_config
+    from attend_jax.env.env import make_env
+
+    sets = ["obs.kind=lid", "lidar.noise=false", "perception.enabled=false"]
+    out = {}
+    for form in ("autodiff", "closed_form"):
+        env, params = make_env(load_config("configs/walk.yaml", sets + [f"people.social_force={form}"]))
+        assert env.static.social_force == form
+        _, st = jax.jit(env.reset)(jax.random.key(3), params)
+        step = jax.jit(env._step_core)
+        for t in range(5):
+            _, st, *_ = step(jax.random.fold_in(jax.random.key(3), t + 1), st, jnp.array([0.3, 0.1]), params)
+        out[form] = np.asarray(st.people.pos)
+    assert load_config("configs/walk.yaml").people.social_force == "autodiff"
+    np.testing.assert_allclose(out["closed_form"], out["autodiff"], atol=1e-4)
