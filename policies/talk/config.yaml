@@ -64,6 +64,7 @@ people:
   waypoint_tol_m: 0.4
   backward_max_mps: null
   target_backward_max_mps: 0.0
+  social_force: autodiff
 scenario:
   stand_min_s: 5.0
   stand_max_s: 20.0
@@ -213,3 +214,4 @@ dwa:
   side_tie_m: 0.5
   walk_on_sweep_deg: 15.0
   walk_on_sweep_max_deg: 160.0
+  orbit_lead_deg: 45.0
