@@ -96,22 +96,8 @@ def social_force_autodiff(
     feels_robot: jax.Array | None = None,
 ) -> jax.Array:
     """:func:`social_force` as ``jax.grad`` of the potentials with (..., 2) vectors: the previous
-    implementation, kept as its oracle (``tests/sim/test_social_force.py``).  Same arguments and result.
-
-    Args:
-        pos, vel: (P, 2) float32 [m], [m/s].
-        goal_dir: (P, 2) float32 unit desired directions (also the facing used by the field of view).
-        desired_speed: (P,) float32 [m/s], >= 0 (0 = standing still).
-        active: (P,) bool; padding slots feel and exert nothing.
-        walls: (S, 4) float32 x1, y1, x2, y2 [m]; wall_mask (S,) bool.
-        discs: (C, 3) float32 static discs x, y, r [m]; disc_mask (C,) bool.
-        robot_pos, robot_vel: (2,) float32 [m], [m/s].
-        robot_repels: bool (static or traced) - the robot repels people like a person.
-        params: :class:`SocialForceParams`.
-        feels_robot: optional (P,) bool - who of the people feels the robot's force (default: all).
-
-    Returns:
-        acc (P, 2) float32 [m/s^2]; zero rows for inactive people.
+    implementation, kept as its oracle (``tests/sim/test_social_force.py``) and the env's default
+    (``people.social_force``).  Same arguments and result.
     """
     n = pos.shape[0]
     # sources: the people, then the robot
