@@ -71,6 +71,10 @@ from attend_jax.sim.world import World, WorldError, WorldSizes, load_world, to_a
 #: other persons' capsule slots that :meth:`AttendEnv.step_batch` rasterises when no env of the batch has more
 #: near its local-map window (:meth:`AttendEnv._observe_batch`)
 OTHERS_SLOTS: int = 4
+#: ... in batches of at least this many envs; smaller ones always take every slot.  The two-branch program pays
+#: at B = 4096 (+18 % env steps/s) but not in the trainer's chunk (128 envs, walk recipe, bench_learner): compile
+#: 28.0 against 19.8 s, 3,599 against 4,146 env-steps/s
+OTHERS_SLOTS_MIN_BATCH: int = 1024
 
 
 @struct.dataclass
@@ -259,12 +263,13 @@ class AttendEnv:
         """``vmap(observe)`` of a batch, the same bits.  LDM / LM: when no env has more than
         :data:`OTHERS_SLOTS` other persons' capsules near its window (:meth:`others_near_window`) the maps are
         built from that many capsule slots (a ``lax.cond`` on the batch, so one batch takes one branch),
-        otherwise from all of them.  Measured at B = 4096 (walk config, random actions): 95 % of the envs
+        otherwise from all of them; batches under :data:`OTHERS_SLOTS_MIN_BATCH` envs always from all.  Measured at B = 4096 (walk config, random actions): 95 % of the envs
         have no other person near the window and none more than 3; the others' channel of 11 slots was
         ~12 % of the env step."""
         obs_v = lambda slots: jax.vmap(  # noqa: E731
             lambda st, se, p: self.observe(st, se, p, others_slots=slots), in_axes=(0, 0, None))
-        if self.static.obs_kind not in ("ldm", "lm") or self.static.max_people - 1 <= OTHERS_SLOTS:
+        if (self.static.obs_kind not in ("ldm", "lm") or self.static.max_people - 1 <= OTHERS_SLOTS
+                or states.robot.pose.shape[0] < OTHERS_SLOTS_MIN_BATCH):  # static
             return obs_v(None)(states, sensing, params)
         n_near = jax.vmap(self.others_near_window, in_axes=(0, 0, None))(states, sensing, params)
         return jax.lax.cond(jnp.max(n_near) <= OTHERS_SLOTS, obs_v(OTHERS_SLOTS), obs_v(None), states, sensing,

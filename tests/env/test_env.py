@@ -456,11 +456,14 @@ def test_target_backward_cap_leaves_the_crowd_alone() -> None:
     assert float(walker_vel("people.backward_max_mps=0.0") @ np.asarray(gdir[j])) > -1e-6
 
 
-def test_observe_batch_equals_vmapped_observe() -> None:
+def test_observe_batch_equals_vmapped_observe(monkeypatch: pytest.MonkeyPatch) -> None:
     """step_batch's observation with OTHERS_SLOTS capsule slots is vmap(observe)'s bit for bit, on both sides
     of the batch's check (here forced: one env gets 5 detected others inside its window)."""
+    from attend_jax.env import env as env_mod
     from attend_jax.env.env import OTHERS_SLOTS
     from attend_jax.sim.step import sense
+
+    monkeypatch.setattr(env_mod, "OTHERS_SLOTS_MIN_BATCH", 0)  # the two-branch program at this small batch
 
     env, params, _ = _env("walk", "ldm")
     b = 16
