@@ -121,18 +121,20 @@ def walk_on_swept(offs: jax.Array, user_pos: jax.Array, user_yaw: jax.Array, nex
             & (jnp.abs(turn) < jnp.deg2rad(max_deg)))
 
 
-def orbit_aim(robot_xy: jax.Array, user_pos: jax.Array, spot: jax.Array, lead_deg: float) -> jax.Array:
+def orbit_aim(robot_xy: jax.Array, user_pos: jax.Array, spot: jax.Array, lead_deg: float
+              ) -> tuple[jax.Array, jax.Array]:
     """(2,) [m] where a robot at ``robot_xy`` heads on its way round a user at ``user_pos`` to ``spot`` (all
     world frame): ``spot`` itself when its bearing from the user is within ``lead_deg`` of the robot's, else the
     point ``lead_deg`` further round from the robot's bearing, the shorter way, at the spot's distance from the
-    user (``DWAConfig.orbit_lead_deg``)."""
+    user (``DWAConfig.orbit_lead_deg``); and () bool, whether it is that carrot (the robot is still going round)."""
     r_vec, s_vec = robot_xy - user_pos, spot - user_pos
     phi_r = jnp.arctan2(r_vec[1], r_vec[0])
     delta = wrap_angle(jnp.arctan2(s_vec[1], s_vec[0]) - phi_r)
     lead = jnp.deg2rad(lead_deg)
     a = phi_r + jnp.sign(delta) * lead
     carrot = user_pos + jnp.linalg.norm(s_vec) * jnp.stack([jnp.cos(a), jnp.sin(a)])
-    return jnp.where(jnp.abs(delta) > lead, carrot, spot)
+    going_round = jnp.abs(delta) > lead
+    return jnp.where(going_round, carrot, spot), going_round
 
 
 def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: jax.Array, dt: jax.Array,
@@ -243,9 +245,8 @@ def dwa_action(state: EnvState, user_state: jax.Array, v_max: jax.Array, w_max: 
         pick = jnp.where(p.fall_behind, pick, side)
         spot = spots[pick]  # (H, 2)
         if p.orbit_lead_deg > 0.0:  # static: standing / sitting / talking, the way round the user to the spot
-            aim = orbit_aim(pose[:2], t_pos, spot[0], p.orbit_lead_deg)
-            dwelling = face | (user_state == UserState.STANDING)
-            orbiting = dwelling & jnp.any(aim != spot[0])
+            aim, going_round = orbit_aim(pose[:2], t_pos, spot[0], p.orbit_lead_deg)
+            orbiting = (face | (user_state == UserState.STANDING)) & going_round
             spot = jnp.where(orbiting, jnp.broadcast_to(aim, spot.shape), spot)
     else:
         t_future = t_pos + t_vel * t[:, None]  # (H, 2)

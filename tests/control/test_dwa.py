@@ -223,20 +223,24 @@ def test_orbit_aim_leads_round_the_user_the_shorter_way() -> None:
 
     user, spot = jnp.zeros(2, jnp.float32), jnp.array([0.0, 1.0], jnp.float32)  # spot at +90 deg, 1 m
     # straight behind (180 deg): 45 deg further round towards +90, on the spot's circle
-    np.testing.assert_allclose(np.asarray(orbit_aim(jnp.array([-1.3, 0.0]), user, spot, 45.0)),
-                               [-np.sqrt(0.5), np.sqrt(0.5)], atol=1e-6)
+    aim, going_round = orbit_aim(jnp.array([-1.3, 0.0]), user, spot, 45.0)
+    np.testing.assert_allclose(np.asarray(aim), [-np.sqrt(0.5), np.sqrt(0.5)], atol=1e-6)
+    assert bool(going_round)
     # just below the axis (-174 deg): the shorter way is still round the back, to +141 deg
     a = np.radians(-174.0 - 45.0)
     np.testing.assert_allclose(np.asarray(orbit_aim(jnp.array([np.cos(np.radians(-174.0)),
-                                                               np.sin(np.radians(-174.0))]), user, spot, 45.0)),
+                                                               np.sin(np.radians(-174.0))]), user, spot, 45.0)[0]),
                                [np.cos(a), np.sin(a)], atol=1e-5)
     # within the lead angle of the spot: the spot itself
     near = jnp.array([np.cos(np.radians(110.0)), np.sin(np.radians(110.0))], jnp.float32) * 0.8
-    np.testing.assert_allclose(np.asarray(orbit_aim(near, user, spot, 45.0)), np.asarray(spot), atol=1e-7)
+    aim, going_round = orbit_aim(near, user, spot, 45.0)
+    np.testing.assert_allclose(np.asarray(aim), np.asarray(spot), atol=1e-7)
+    assert not bool(going_round)
     # the user anywhere: only relative positions count
     shift = jnp.array([3.0, -2.0], jnp.float32)
-    np.testing.assert_allclose(np.asarray(orbit_aim(jnp.array([-1.3, 0.0]) + shift, user + shift, spot + shift, 45.0)),
-                               np.asarray(orbit_aim(jnp.array([-1.3, 0.0]), user, spot, 45.0)) + np.asarray(shift),
+    np.testing.assert_allclose(np.asarray(orbit_aim(jnp.array([-1.3, 0.0]) + shift, user + shift, spot + shift,
+                                                    45.0)[0]),
+                               np.asarray(orbit_aim(jnp.array([-1.3, 0.0]), user, spot, 45.0)[0]) + np.asarray(shift),
                                atol=1e-5)
 
 
